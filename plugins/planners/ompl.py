@@ -1,0 +1,113 @@
+"""The ``ompl`` planner: OMPL's sampling planners in joint space (RRTConnect by default).
+
+OMPL checks motions at a resolution that is a fraction of the space's extent and was
+seen cutting through obstacles at its default, so the resolution is set from the
+problem and the simplified path is checked again densely before it is returned.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from tactilekit import hookimpl
+from tactilekit.errors import InputError
+from tactilekit.interfaces import Planner, PlanningProblem, PlanResult
+from tactilekit.planning import first_invalid, time_parametrize
+
+PLANNERS = ("RRTConnect", "RRT", "RRTstar", "PRM", "PRMstar", "KPIECE1", "BKPIECE1", "LBKPIECE1")
+
+
+def _quiet() -> None:
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)
+
+
+class OMPLPlanner(Planner):
+    """OMPL in joint space with the pybullet world as validity checker.
+
+    Parameters
+    ----------
+    algorithm : str
+        One of :data:`PLANNERS`.
+    simplify : bool
+        Shortcut the raw path (recommended: raw RRT paths wander and cost motion).
+    attempts : int
+        Solves to try when a found path fails the dense re-check.
+    """
+
+    name = "ompl"
+
+    def __init__(self, algorithm: str = "RRTConnect", simplify: bool = True, attempts: int = 2):
+        if algorithm not in PLANNERS:
+            raise InputError(f"unknown OMPL planner {algorithm!r}; choose from {', '.join(PLANNERS)}")
+        self.algorithm = algorithm
+        self.simplify = simplify
+        self.attempts = attempts
+
+    def plan(self, problem: PlanningProblem) -> PlanResult:
+        from ompl import base as ob
+        from ompl import geometric as og
+
+        _quiet()
+        t0 = time.perf_counter()
+        j = len(problem.joint_names)
+        for q, what in ((problem.start, "start"), (problem.goal, "goal")):
+            if first_invalid(problem, np.asarray(q)[None]) is not None:
+                return PlanResult(None, f"{what}-invalid", time.perf_counter() - t0)
+
+        space = ob.RealVectorStateSpace(j)
+        bounds = ob.RealVectorBounds(j)
+        for i in range(j):
+            bounds.setLow(i, float(problem.lower[i]))
+            bounds.setHigh(i, float(problem.upper[i]))
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+
+        def valid(state) -> bool:
+            q = np.fromiter((state[i] for i in range(j)), np.float64, j)
+            return bool(problem.is_valid(q[None])[0])
+
+        ss.setStateValidityChecker(valid)
+        si = ss.getSpaceInformation()
+        si.setStateValidityCheckingResolution(
+            min(0.5, problem.resolution / max(space.getMaximumExtent(), 1e-9))
+        )
+        start, goal = space.allocState(), space.allocState()
+        for i in range(j):
+            start[i] = float(problem.start[i])
+            goal[i] = float(problem.goal[i])
+        ss.setStartAndGoalStates(start, goal)
+        ss.setPlanner(getattr(og, self.algorithm)(si))
+        ss.setup()
+
+        status = "timeout"
+        for _ in range(self.attempts):
+            left = problem.time_limit - (time.perf_counter() - t0)
+            if left <= 0:
+                break
+            solved = ss.solve(left)
+            if not (solved and ss.haveExactSolutionPath()):
+                status = "timeout"
+                continue
+            if self.simplify:
+                ss.simplifySolution(max(0.0, problem.time_limit - (time.perf_counter() - t0)))
+            states = ss.getSolutionPath().getStates()
+            path = np.array([[s[i] for i in range(j)] for s in states])
+            if first_invalid(problem, path) is None:
+                traj = time_parametrize(problem.joint_names, path)
+                return PlanResult(traj, "exact", time.perf_counter() - t0)
+            status = "invalid-path"
+            ss.clear()
+        return PlanResult(None, status, time.perf_counter() - t0)
+
+
+@hookimpl
+def tactilekit_register_planners(register):
+    register(
+        "ompl",
+        OMPLPlanner,
+        "OMPL sampling planners in joint space (RRTConnect by default), densely re-checked",
+    )

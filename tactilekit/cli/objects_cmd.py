@@ -1,0 +1,75 @@
+"""``tactilekit objects``: the built-in catalogue and user meshes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .common import UI, Debug, Json, Quiet, handle_errors
+
+app = typer.Typer(help="The object catalogue and user meshes.", no_args_is_help=True)
+
+Units = typer.Option("m", "--units", help="Units of a mesh file: m or mm.")
+
+
+@app.command("list")
+@handle_errors
+def list_objects_cmd(json_: Json = False, quiet: Quiet = False, debug: Debug = False) -> None:
+    """The catalogue: the paper's nine test objects (Table I)."""
+    from ..geometry.catalogue import list_objects
+
+    ui = UI(json=json_, quiet=quiet, debug=debug)
+    specs = list_objects()
+    data = {"objects": [spec_dict(s) for s in specs]}
+
+    def render(console: Console) -> None:
+        table = Table(title="objects")
+        for col in ("name", "category", "variation", "dimensions (mm)", "description"):
+            table.add_column(col)
+        for s in data["objects"]:
+            dims = ", ".join(f"{k}={v:g}" for k, v in s["dimensions_mm"].items())
+            table.add_row(s["name"], s["category"], s["variation"], dims, s["description"])
+        console.print(table)
+
+    ui.result(data, render)
+
+
+def spec_dict(spec) -> dict:
+    return {
+        "name": spec.name,
+        "category": spec.category,
+        "variation": spec.variation,
+        "dimensions_mm": dict(spec.dimensions_mm),
+        "description": spec.description,
+    }
+
+
+@app.command("show")
+@handle_errors
+def show(
+    name: str = typer.Argument(..., help="Catalogue name or a mesh file (STL, OBJ, PLY, GLB)."),
+    out: Path = typer.Option(Path("object.png"), "--out", "-o", help="PNG to write."),
+    units: str = Units,
+    json_: Json = False,
+    quiet: Quiet = False,
+    debug: Debug = False,
+) -> None:
+    """Render an object to a PNG and print its size."""
+    from ..geometry.catalogue import load_object
+    from ..viz import render_shape
+
+    ui = UI(json=json_, quiet=quiet, debug=debug)
+    shape = load_object(name, units=units)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    render_shape(shape, out, title=shape.name)
+    lo, hi = shape.bounds
+    data = {
+        "name": shape.name,
+        "category": shape.category,
+        "extent_mm": ((hi - lo) * 1000).round(2).tolist(),
+        "picture": str(out),
+    }
+    ui.result(data, lambda c: c.print(f"{shape.name}: extent {data['extent_mm']} mm -> {out}"))

@@ -1,0 +1,316 @@
+"""The abstract classes a plugin implements, and the Robot a contact mode drives.
+
+A plugin registers a *class* (or a factory returning an instance) for one of the four
+kinds; the registry refuses a class that is not a subclass of the kind's interface or
+leaves an abstract method unimplemented, so a broken plugin fails at registration
+rather than mid-episode.
+
+Frames: the world is the robot base frame, z up. The *palm frame* of a gripper has
+z along the palm normal (pointing out of the palm, towards what it touches), x along
+the gripper axis (towards the fingertips) and y = z cross x, the palm's lateral axis.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .errors import InputError
+from .types import Belief, Interaction, TactileCloud, TactileFrame, Trajectory
+
+
+@dataclass(frozen=True)
+class FingerGroup:
+    """One actuated degree of freedom and the joints it drives.
+
+    The actuator value ``a`` runs from 0 (open) to 1 (closed); joint i goes to
+    ``lower_i + a * (upper_i - lower_i)``, which models coupled joints (an RH56 finger's
+    distal joint follows its proximal one) without a mimic-joint solver.
+
+    Attributes
+    ----------
+    name : str
+        e.g. "index", "thumb_bend".
+    joints : tuple of str
+        URDF joint names driven by this actuator.
+    open_q : tuple of float
+        Joint positions at a = 0, rad.
+    closed_q : tuple of float
+        Joint positions at a = 1, rad.
+    max_force : float
+        Force the finger can press with before it stalls, N (torque-limited closing).
+    """
+
+    name: str
+    joints: tuple[str, ...]
+    open_q: tuple[float, ...]
+    closed_q: tuple[float, ...]
+    max_force: float = 5.0
+
+    def joint_positions(self, a: float) -> np.ndarray:
+        """Joint positions (len(joints),) float64 for actuator value ``a`` in [0, 1]."""
+        lo = np.asarray(self.open_q)
+        return lo + float(np.clip(a, 0.0, 1.0)) * (np.asarray(self.closed_q) - lo)
+
+
+@dataclass
+class TaxelLayout:
+    """Where the taxels sit on a gripper.
+
+    Attributes
+    ----------
+    links : (n,) object
+        Name of the link each taxel is fixed to.
+    positions : (n, 3) float64
+        Taxel position in its link's frame, m.
+    normals : (n, 3) float64
+        Unit normal of the sensing surface in its link's frame, pointing out of the skin.
+    sensor_ids : (n,) int32
+        Index into ``sensor_names`` of each taxel's array.
+    sensor_names : list of str
+        Name of each tactile array ("index_tip", "palm", ...).
+    """
+
+    links: np.ndarray
+    positions: np.ndarray
+    normals: np.ndarray
+    sensor_ids: np.ndarray
+    sensor_names: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.links = np.asarray(self.links, dtype=object)
+        self.positions = np.asarray(self.positions, np.float64).reshape(-1, 3)
+        self.normals = np.asarray(self.normals, np.float64).reshape(-1, 3)
+        self.sensor_ids = np.asarray(self.sensor_ids, np.int32)
+        n = len(self.positions)
+        if not (len(self.links) == len(self.normals) == len(self.sensor_ids) == n):
+            raise InputError("taxel layout arrays must all have one row per taxel")
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+class Gripper(ABC):
+    """A tactile end effector: its kinematic model, its taxels and what it can do.
+
+    Capabilities are plain strings that contact modes require, e.g. ``"fingers"`` (can
+    close fingers around an object), ``"power-grasp"``, ``"curl"`` (fingers that curl
+    under torque control), ``"palm"`` (a tactile palm to roll on).
+    """
+
+    name: ClassVar[str] = ""
+    capabilities: ClassVar[frozenset[str]] = frozenset()
+
+    @abstractmethod
+    def urdf(self) -> str:
+        """The gripper alone as URDF text; its root link is the mounting flange."""
+
+    @abstractmethod
+    def mount(self) -> np.ndarray:
+        """(4, 4) float64: the gripper root link in the arm's tool0 frame."""
+
+    @abstractmethod
+    def palm_frame(self) -> np.ndarray:
+        """(4, 4) float64: the palm frame in the gripper's root link frame."""
+
+    @abstractmethod
+    def finger_groups(self) -> list[FingerGroup]:
+        """The actuated degrees of freedom, each with its coupled joints."""
+
+    @abstractmethod
+    def taxels(self) -> TaxelLayout:
+        """Every taxel: link, position and normal in that link, array index."""
+
+
+class Robot(ABC):
+    """What a contact mode drives: an arm with a tactile gripper, simulated or real.
+
+    Every motion records tactile readings and the executed joint trajectory; a contact
+    mode reads them back with :meth:`take_readings` and :meth:`take_trajectory`.
+    Directions and axes are (3,) float64 in the world frame.
+    """
+
+    gripper: Gripper
+
+    @abstractmethod
+    def palm_pose(self) -> np.ndarray:
+        """(4, 4) float64: the current palm frame in the world."""
+
+    @abstractmethod
+    def approach_until_contact(self, direction: np.ndarray, max_distance: float) -> float | None:
+        """Move the palm linearly along ``direction`` until any taxel touches.
+
+        Returns the distance travelled (m), or None when nothing was touched within
+        ``max_distance`` (the robot stays where the approach ended).
+        """
+
+    @abstractmethod
+    def close_until_contact(self, groups: list[str] | None = None) -> dict[str, float]:
+        """Close each finger group on its own until it touches or stalls (torque limit).
+
+        Returns the actuator value each group stopped at (0 open .. 1 closed).
+        """
+
+    @abstractmethod
+    def open_hand(self) -> None:
+        """Open every finger group fully."""
+
+    @abstractmethod
+    def move_keeping_contact(
+        self,
+        translation: np.ndarray,
+        rotation_axis: np.ndarray | None = None,
+        angle: float = 0.0,
+        pivot: np.ndarray | None = None,
+        close_groups: list[str] | None = None,
+    ) -> None:
+        """Move the palm by ``translation`` (m) and/or rotate it by ``angle`` (rad) about
+        ``rotation_axis`` through ``pivot`` while keeping light contact (force control):
+        the palm yields along its normal so as neither to push into the object nor to
+        lose it. Finger groups in ``close_groups`` keep curling under torque control
+        during the move (the grazing mode).
+        """
+
+    @abstractmethod
+    def read_tactile(self) -> TactileFrame:
+        """The taxels in contact now."""
+
+    @abstractmethod
+    def take_readings(self) -> TactileCloud:
+        """Every reading recorded since the last call, then forget them."""
+
+    @abstractmethod
+    def take_trajectory(self) -> Trajectory:
+        """The joint trajectory executed since the last call, then forget it."""
+
+
+class ContactMode(ABC):
+    """One way of touching: an approach along the palm normal, then a behaviour.
+
+    Subclasses implement :meth:`interact`; :meth:`run` does the common approach.
+    """
+
+    name: ClassVar[str] = ""
+    requires: ClassVar[frozenset[str]] = frozenset()
+    approach_distance: float = 0.15
+
+    def check(self, gripper: Gripper) -> None:
+        """Raise InputError, before anything moves, if ``gripper`` cannot do this mode."""
+        missing = set(self.requires) - set(gripper.capabilities)
+        if missing:
+            raise InputError(
+                f"contact mode {self.name!r} needs a gripper with {', '.join(sorted(missing))};"
+                f" {gripper.name!r} has {', '.join(sorted(gripper.capabilities)) or 'none'}"
+            )
+
+    def run(self, robot: Robot, index: int, rng: np.random.Generator) -> Interaction:
+        """Approach along the palm normal until contact, then :meth:`interact`."""
+        self.check(robot.gripper)
+        start = robot.palm_pose()
+        robot.take_readings()
+        robot.take_trajectory()
+        travelled = robot.approach_until_contact(start[:3, 2], self.approach_distance)
+        info: dict[str, Any] = {"approach_distance": travelled}
+        if travelled is not None:
+            info.update(self.interact(robot, rng) or {})
+        cloud = robot.take_readings()
+        cloud.interaction[:] = index
+        traj = robot.take_trajectory()
+        return Interaction(
+            index=index,
+            mode=self.name,
+            start_pose=start,
+            frame=cloud,
+            trajectory=traj,
+            duration=traj.duration,
+            contact=travelled is not None,
+            info=info,
+        )
+
+    @abstractmethod
+    def interact(self, robot: Robot, rng: np.random.Generator) -> dict[str, Any] | None:
+        """The behaviour after first contact; may return extras for ``Interaction.info``."""
+
+
+class Completer(ABC):
+    """Turns a sparse tactile cloud into a dense predicted shape."""
+
+    name: ClassVar[str] = ""
+
+    @abstractmethod
+    def complete(
+        self,
+        cloud: TactileCloud,
+        n_points: int = 2048,
+        n_samples: int = 1,
+        rng: np.random.Generator | None = None,
+    ) -> Belief:
+        """Predict ``n_points`` surface points (world frame) from ``cloud``.
+
+        With ``n_samples`` > 1 the belief carries all samples, drawn in one batch.
+        """
+
+
+@dataclass
+class PlanningProblem:
+    """A joint-space query.
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+    lower, upper : (j,) float64
+        Joint limits, rad.
+    start, goal : (j,) float64
+        Start and goal configurations, rad.
+    is_valid : callable
+        ``is_valid(q (k, j) float64) -> (k,) bool``: collision-free and within limits.
+    time_limit : float
+        Seconds the planner may spend.
+    resolution : float
+        Largest joint-space step (rad, max-norm) between two checked states.
+    """
+
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    is_valid: Callable[[np.ndarray], np.ndarray]
+    time_limit: float = 1.0
+    resolution: float = 0.01
+
+
+@dataclass
+class PlanResult:
+    """A planner's answer: a trajectory or the reason there is none."""
+
+    trajectory: Trajectory | None
+    status: str
+    planning_time: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.trajectory is not None
+
+
+class Planner(ABC):
+    """Finds a collision-free joint path between two configurations."""
+
+    name: ClassVar[str] = ""
+
+    @abstractmethod
+    def plan(self, problem: PlanningProblem) -> PlanResult:
+        """Solve ``problem`` within its time limit; never raise for 'no path'."""
+
+
+#: Interface of each plugin kind, by the kind's registry name.
+INTERFACES: dict[str, type] = {
+    "gripper": Gripper,
+    "contact_mode": ContactMode,
+    "completer": Completer,
+    "planner": Planner,
+}

@@ -1,0 +1,21 @@
+"""Helpers for testing tactilekit plugins: conformance checks and pytest fixtures.
+
+The pytest plugin (:mod:`tactilekit.testing.pytest_plugin`) is registered through the
+``pytest11`` entry point, so its fixtures are available wherever tactilekit is installed.
+"""
+
+from .conformance import (
+    check_completer,
+    check_contact_mode,
+    check_gripper,
+    check_planner,
+    sphere_patch_cloud,
+)
+
+__all__ = [
+    "check_completer",
+    "check_contact_mode",
+    "check_gripper",
+    "check_planner",
+    "sphere_patch_cloud",
+]
