@@ -30,9 +30,7 @@ def densify(waypoints: np.ndarray, resolution: float) -> np.ndarray:
     if len(w) < 2:
         return w.copy()
     steps = np.maximum(1, np.ceil(np.abs(np.diff(w, axis=0)).max(axis=1) / resolution)).astype(int)
-    parts = [
-        w[i] + (w[i + 1] - w[i]) * (np.arange(s)[:, None] / s) for i, s in enumerate(steps)
-    ]
+    parts = [w[i] + (w[i + 1] - w[i]) * (np.arange(s)[:, None] / s) for i, s in enumerate(steps)]
     return np.vstack([*parts, w[-1:]])
 
 

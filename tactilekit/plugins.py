@@ -117,7 +117,9 @@ def check_factory(kind: str, name: str, factory: Any) -> None:
             )
         if inspect.isabstract(factory):
             missing = ", ".join(sorted(factory.__abstractmethods__))
-            raise PluginError(f"{label} {name!r}: {factory.__qualname__} does not implement {missing}")
+            raise PluginError(
+                f"{label} {name!r}: {factory.__qualname__} does not implement {missing}"
+            )
     elif not callable(factory):
         raise PluginError(f"{label} {name!r}: factory {factory!r} is not callable")
 

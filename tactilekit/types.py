@@ -158,7 +158,7 @@ class TactileCloud:
         """
         if not 0.0 <= fraction < 1.0:
             raise InputError(f"truncation fraction must be in [0, 1), got {fraction}")
-        keep = max(1, int(round(len(self) * (1.0 - fraction)))) if len(self) else 0
+        keep = max(1, round(len(self) * (1.0 - fraction))) if len(self) else 0
         order = np.lexsort((self.time, self.interaction))
         return self.select(np.sort(order[:keep]))
 

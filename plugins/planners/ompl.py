@@ -42,7 +42,8 @@ class OMPLPlanner(Planner):
 
     def __init__(self, algorithm: str = "RRTConnect", simplify: bool = True, attempts: int = 2):
         if algorithm not in PLANNERS:
-            raise InputError(f"unknown OMPL planner {algorithm!r}; choose from {', '.join(PLANNERS)}")
+            choices = ", ".join(PLANNERS)
+            raise InputError(f"unknown OMPL planner {algorithm!r}; choose from {choices}")
         self.algorithm = algorithm
         self.simplify = simplify
         self.attempts = attempts

@@ -71,7 +71,7 @@ def check_gripper(gripper: Gripper) -> None:
     assert len(set(names)) == len(names), f"finger group names repeat: {names}"
     for g in groups:
         assert len(g.joints) == len(g.open_q) == len(g.closed_q), f"group {g.name}: lengths differ"
-        for j, lo, hi in zip(g.joints, g.open_q, g.closed_q):
+        for j, lo, hi in zip(g.joints, g.open_q, g.closed_q, strict=False):
             assert j in joints, f"group {g.name}: joint {j!r} is not in the URDF"
             jlo, jhi = joints[j]
             if jhi > jlo:  # pybullet reports 0, -1 for unlimited joints
@@ -144,9 +144,18 @@ def check_completer(completer: Completer, n_points: int = 256) -> None:
     )
     for bad, why in (
         (TactileCloud(), "an empty cloud"),
-        (TactileCloud(points=np.full((5, 3), np.nan), normals=np.zeros((5, 3)),
-                      pressure=np.ones(5), sensor_ids=np.zeros(5), taxel_ids=np.zeros(5),
-                      interaction=np.zeros(5), time=np.zeros(5)), "a NaN cloud"),
+        (
+            TactileCloud(
+                points=np.full((5, 3), np.nan),
+                normals=np.zeros((5, 3)),
+                pressure=np.ones(5),
+                sensor_ids=np.zeros(5),
+                taxel_ids=np.zeros(5),
+                interaction=np.zeros(5),
+                time=np.zeros(5),
+            ),
+            "a NaN cloud",
+        ),
     ):
         try:
             completer.complete(bad, n_points=n_points)
@@ -183,8 +192,13 @@ def check_planner(planner: Planner) -> None:
     # An obstacle the straight line crosses but a detour avoids (joints 0-1 box).
     box = _slab(-0.3, 0.3)
     around = PlanningProblem(
-        names, lower, upper, start, goal,
-        lambda q: box(q) | (np.atleast_2d(q)[:, 1] > 1.0), time_limit=2.0,
+        names,
+        lower,
+        upper,
+        start,
+        goal,
+        lambda q: box(q) | (np.atleast_2d(q)[:, 1] > 1.0),
+        time_limit=2.0,
     )
     res = planner.plan(around)
     if res.ok:  # a baseline may give up; a path it returns must be valid everywhere

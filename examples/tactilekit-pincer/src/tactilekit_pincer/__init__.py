@@ -1,0 +1,1 @@
+"""A two-finger pincer with tactile pads: an example tactilekit gripper plugin."""

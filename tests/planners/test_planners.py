@@ -1,0 +1,83 @@
+"""The built-in planners against the conformance suite and real joint-space obstacles."""
+
+import numpy as np
+import pytest
+
+from tactilekit.errors import InputError
+from tactilekit.interfaces import PlanningProblem
+from tactilekit.planning import densify, first_invalid, time_parametrize
+from tactilekit.plugins import create
+from tactilekit.testing import check_planner
+
+NAMES = tuple(f"j{i}" for i in range(6))
+LO, HI = -np.pi * np.ones(6), np.pi * np.ones(6)
+
+
+def sphere_obstacle(centre, radius):
+    def valid(q):
+        return np.linalg.norm(np.atleast_2d(q) - centre, axis=1) > radius
+
+    return valid
+
+
+@pytest.mark.parametrize("name", ["linear", "ompl"])
+def test_conformance(name):
+    check_planner(create("planner", name))
+
+
+def test_ompl_goes_around_what_linear_cannot():
+    start, goal = -np.ones(6), np.ones(6)
+    valid = sphere_obstacle(np.zeros(6), 1.0)
+    problem = PlanningProblem(NAMES, LO, HI, start, goal, valid, time_limit=5.0, resolution=0.02)
+    assert create("planner", "linear").plan(problem).status == "collision"
+    res = create("planner", "ompl").plan(problem)
+    assert res.ok, res.status
+    assert first_invalid(problem, res.trajectory.positions) is None
+    np.testing.assert_allclose(res.trajectory.positions[[0, -1]], [start, goal])
+    assert res.planning_time < 5.0
+
+
+def test_ompl_other_algorithm_and_bad_name():
+    res = create("planner", "ompl", algorithm="RRTstar").plan(
+        PlanningProblem(
+            NAMES,
+            LO,
+            HI,
+            np.zeros(6),
+            np.ones(6) * 0.5,
+            lambda q: np.ones(len(q), bool),
+            time_limit=0.5,
+        )
+    )
+    assert res.ok
+    with pytest.raises(InputError, match="unknown OMPL planner"):
+        create("planner", "ompl", algorithm="Dijkstra")
+
+
+def test_ompl_reports_invalid_goal():
+    valid = sphere_obstacle(np.ones(6), 0.1)
+    problem = PlanningProblem(NAMES, LO, HI, np.zeros(6), np.ones(6), valid, time_limit=0.5)
+    res = create("planner", "ompl").plan(problem)
+    assert not res.ok and res.status == "goal-invalid"
+
+
+def test_densify_and_time():
+    path = np.array([[0.0, 0.0], [1.0, 0.5]])
+    dense = densify(path, 0.1)
+    assert np.abs(np.diff(dense, axis=0)).max() <= 0.1 + 1e-12
+    np.testing.assert_array_equal(dense[[0, -1]], path)
+    traj = time_parametrize(("a", "b"), path, speed=0.5)
+    assert traj.duration == pytest.approx(2.0)
+
+
+def test_first_invalid_respects_limits():
+    problem = PlanningProblem(
+        ("a",),
+        np.array([-1.0]),
+        np.array([1.0]),
+        np.zeros(1),
+        np.zeros(1),
+        lambda q: np.ones(len(q), bool),
+    )
+    assert first_invalid(problem, np.array([[0.0], [2.0]])) is not None
+    assert first_invalid(problem, np.array([[0.0], [0.9]])) is None
