@@ -43,6 +43,9 @@ class FingerGroup:
         Joint positions at a = 1, rad.
     max_force : float
         Force the finger can press with before it stalls, N (torque-limited closing).
+    curls : bool
+        Whether the group flexes a finger towards the palm (False for a thumb's
+        opposition/rotation DOF, which the grazing mode leaves where it is).
     """
 
     name: str
@@ -50,6 +53,7 @@ class FingerGroup:
     open_q: tuple[float, ...]
     closed_q: tuple[float, ...]
     max_force: float = 5.0
+    curls: bool = True
 
     def joint_positions(self, a: float) -> np.ndarray:
         """Joint positions (len(joints),) float64 for actuator value ``a`` in [0, 1]."""
@@ -167,12 +171,16 @@ class Robot(ABC):
         angle: float = 0.0,
         pivot: np.ndarray | None = None,
         close_groups: list[str] | None = None,
+        keep_palm_contact: bool = True,
     ) -> None:
         """Move the palm by ``translation`` (m) and/or rotate it by ``angle`` (rad) about
-        ``rotation_axis`` through ``pivot`` while keeping light contact (force control):
-        the palm yields along its normal so as neither to push into the object nor to
-        lose it. Finger groups in ``close_groups`` keep curling under torque control
-        during the move (the grazing mode).
+        ``rotation_axis`` through ``pivot`` (default: the palm origin).
+
+        With ``keep_palm_contact`` the palm keeps light contact (force control): it
+        yields along its normal so as neither to push into the object nor to lose it
+        (the rolling mode). Finger groups in ``close_groups`` keep curling under torque
+        control during the move, staying on the surface (the grazing mode, which
+        retracts the palm with ``keep_palm_contact=False``).
         """
 
     @abstractmethod
