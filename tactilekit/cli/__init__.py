@@ -9,7 +9,7 @@ import warnings
 import typer
 
 from .. import __version__
-from . import objects_cmd, plugins_cmd
+from . import objects_cmd, plugins_cmd, record_cmd
 from .common import EXIT_FAILED
 
 
@@ -39,6 +39,7 @@ def build_app() -> typer.Typer:
 
     app.add_typer(plugins_cmd.app, name="plugins")
     app.add_typer(objects_cmd.app, name="objects")
+    app.add_typer(record_cmd.app, name="record")
     _add_plugin_commands(app)
     return app
 

@@ -1,0 +1,55 @@
+"""``tactilekit record``: inspect episode recordings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .common import UI, Debug, Json, Quiet, handle_errors
+
+app = typer.Typer(help="Inspect MCAP episode recordings.", no_args_is_help=True)
+
+
+@app.command("show")
+@handle_errors
+def show(
+    path: Path = typer.Argument(..., help="An .mcap file written by tactilekit."),
+    json_: Json = False,
+    quiet: Quiet = False,
+    debug: Debug = False,
+) -> None:
+    """Summarise a recording: topics, message counts, duration, metrics; reads cut-off files."""
+    from ..record import read_recording
+
+    ui = UI(json=json_, quiet=quiet, debug=debug)
+    rec = read_recording(path)
+    data = rec.summary()
+    data["metrics"] = [m for _, m in rec.iter("/metrics")]
+
+    def render(console: Console) -> None:
+        state = "complete" if rec.complete else "[yellow]cut off (read up to the last flush)[/]"
+        console.print(f"{path}: {state}, {rec.duration:.2f} s")
+        table = Table()
+        table.add_column("topic")
+        table.add_column("schema")
+        table.add_column("messages", justify="right")
+        for topic, t in data["topics"].items():
+            table.add_row(topic, t["schema"], str(t["messages"]))
+        console.print(table)
+        if data["metrics"]:
+            keys = [k for k in data["metrics"][0] if k != "timestamp"]
+            mt = Table(title="metrics")
+            for k in keys:
+                mt.add_column(k)
+            for m in data["metrics"]:
+                mt.add_row(*(_fmt(m.get(k)) for k in keys))
+            console.print(mt)
+
+    ui.result(data, render)
+
+
+def _fmt(v: object) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
