@@ -1,0 +1,148 @@
+"""The ``superquadric`` baseline: one superquadric fitted to the contacts.
+
+The classic primitive fit (Solina and Bajcsy): an 11-parameter superquadric (3 scales,
+2 shape exponents, a rotation and a translation) fitted by least squares to the radial
+distance of the contacts and to their normals, with weak priors towards an ellipsoid
+and towards the centre the normals point away from. Several samples are bootstrap
+refits, so their spread is the fit's own uncertainty.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from tactilekit import hookimpl
+from tactilekit.completion import prepare_cloud
+from tactilekit.interfaces import Completer
+from tactilekit.types import Belief, TactileCloud
+
+from ._common import centre_from_normals
+
+E_MIN, E_MAX = 0.1, 1.9
+A_MIN, A_MAX = 3e-3, 0.5
+MAX_FIT_POINTS = 400
+
+
+def _spow(x: np.ndarray, e: float) -> np.ndarray:
+    return np.sign(x) * np.abs(x) ** e
+
+
+def _unpack(theta: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray, np.ndarray]:
+    a = np.exp(theta[:3])
+    return a, theta[3], theta[4], Rotation.from_rotvec(theta[5:8]).as_matrix(), theta[8:11]
+
+
+def _inside_outside(local: np.ndarray, a: np.ndarray, e1: float, e2: float) -> np.ndarray:
+    x, y, z = (np.abs(local) / a + 1e-12).T
+    return ((x ** (2 / e2) + y ** (2 / e2)) ** (e2 / e1) + z ** (2 / e1)).clip(1e-12)
+
+
+def _residuals(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) -> np.ndarray:
+    a, e1, e2, R, t = _unpack(theta)
+    local = (pts - t) @ R
+    F = _inside_outside(local, a, e1, e2)
+    radial = np.linalg.norm(local, axis=1) * (1.0 - F ** (-e1 / 2))
+    # Normal term: the inside-outside gradient (numerically, cheap enough) vs the contact.
+    h = 1e-4
+    grad = np.stack(
+        [(_inside_outside(local + h * np.eye(3)[k], a, e1, e2) - F) / h for k in range(3)],
+        axis=1,
+    )
+    grad = (grad @ R.T) / (np.linalg.norm(grad, axis=1, keepdims=True) + 1e-12)
+    normal = 0.01 * (1.0 - np.sum(grad * nrm, axis=1))
+    prior = [0.02 * (e1 - 1.0), 0.02 * (e2 - 1.0), *(0.1 * (np.log(a) - np.log(r0)))]
+    return np.concatenate([radial, normal, 1e-3 * np.asarray(prior)])
+
+
+def fit_superquadric(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Least-squares superquadric parameters (11,) for contacts and normals (n, 3)."""
+    centre, r0 = centre_from_normals(points, normals)
+    theta0 = np.r_[np.log([r0] * 3), 1.0, 1.0, np.zeros(3), centre]
+    lo = np.r_[np.log([A_MIN] * 3), E_MIN, E_MIN, -np.pi * np.ones(3), centre - 0.5]
+    hi = np.r_[np.log([A_MAX] * 3), E_MAX, E_MAX, np.pi * np.ones(3), centre + 0.5]
+    theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
+    res = least_squares(
+        _residuals, theta0, bounds=(lo, hi), args=(points, normals, r0), max_nfev=200
+    )
+    return res.x
+
+
+def superquadric_surface(
+    theta: np.ndarray, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points (n, 3) and outward normals, spread by area over the fitted surface."""
+    import trimesh
+
+    a, e1, e2, R, t = _unpack(theta)
+    eta, omega = np.meshgrid(np.linspace(-np.pi / 2, np.pi / 2, 33), np.linspace(-np.pi, np.pi, 65))
+    x = a[0] * _spow(np.cos(eta), e1) * _spow(np.cos(omega), e2)
+    y = a[1] * _spow(np.cos(eta), e1) * _spow(np.sin(omega), e2)
+    z = a[2] * _spow(np.sin(eta), e1)
+    verts = np.stack([x, y, z], axis=-1).reshape(-1, 3) @ R.T + t
+    rows, cols = eta.shape
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    quads = np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]], -1).reshape(-1, 4)
+    faces = np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    mesh = trimesh.Trimesh(verts, faces, process=True)
+    seed = int(rng.integers(2**31))
+    pts, face = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    nrm = mesh.face_normals[face]
+    # The parametrisation's winding is not guaranteed: orient normals away from the centre.
+    nrm *= np.where(np.sum((pts - t) * nrm, axis=1) < 0, -1.0, 1.0)[:, None]
+    return np.asarray(pts), np.asarray(nrm)
+
+
+class SuperquadricCompleter(Completer):
+    """Primitive baseline: one superquadric fitted to the contacts and their normals."""
+
+    name = "superquadric"
+
+    def complete(
+        self,
+        cloud: TactileCloud,
+        n_points: int = 2048,
+        n_samples: int = 1,
+        rng: np.random.Generator | None = None,
+    ) -> Belief:
+        rng = rng or np.random.default_rng()
+        t0 = time.perf_counter()
+        pts, nrm = prepare_cloud(cloud)
+        if len(pts) > MAX_FIT_POINTS:
+            keep = rng.choice(len(pts), MAX_FIT_POINTS, replace=False)
+            pts, nrm = pts[keep], nrm[keep]
+        samples, normals = [], None
+        for s in range(max(1, n_samples)):
+            # Sample 0 fits all contacts; the others are bootstrap refits.
+            pick = np.arange(len(pts)) if s == 0 else rng.integers(0, len(pts), len(pts))
+            theta = fit_superquadric(pts[pick], nrm[pick])
+            surf, surf_n = superquadric_surface(theta, n_points, rng)
+            samples.append(surf)
+            if s == 0:
+                normals, theta0 = surf_n, theta
+        a, e1, e2, _, t = _unpack(theta0)
+        info = {
+            "time_s": time.perf_counter() - t0,
+            "scales_m": a.tolist(),
+            "exponents": [float(e1), float(e2)],
+            "centre_m": t.tolist(),
+        }
+        return Belief(
+            points=samples[0],
+            normals=normals,
+            samples=np.stack(samples) if n_samples > 1 else None,
+            info=info,
+        )
+
+
+@hookimpl
+def tactilekit_register_completers(register):
+    register(
+        "superquadric",
+        SuperquadricCompleter,
+        "Baseline: a superquadric fitted to contacts and normals (bootstrap samples)",
+        aliases=("primitive",),
+    )

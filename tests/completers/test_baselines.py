@@ -1,0 +1,84 @@
+"""The baseline completers: conformance, recovery of simple shapes, uncertainty."""
+
+import numpy as np
+import pytest
+
+from tactilekit.errors import InputError
+from tactilekit.plugins import create
+from tactilekit.testing import check_completer, sphere_patch_cloud
+from tactilekit.types import TactileCloud
+
+CENTRE = np.array([0.5, 0.0, 0.03])
+
+
+def cloud_of(points, normals):
+    n = len(points)
+    return TactileCloud(
+        points, normals, np.ones(n), np.zeros(n), np.arange(n), np.zeros(n), np.linspace(0, 1, n)
+    )
+
+
+@pytest.mark.parametrize("name", ["superquadric", "gpis"])
+def test_conformance(name):
+    check_completer(create("completer", name))
+
+
+@pytest.mark.parametrize("name", ["superquadric", "gpis"])
+def test_sphere_cap_gives_the_sphere(name):
+    cloud = sphere_patch_cloud(np.random.default_rng(1), n=600, cap=1.0)
+    belief = create("completer", name).complete(cloud, 1024, rng=np.random.default_rng(0))
+    r = np.linalg.norm(belief.points - CENTRE, axis=1)
+    assert abs(r.mean() - 0.03) < 2e-3
+    # The far side, never touched, is predicted too (a closed shape, not the patch).
+    assert (belief.points[:, 0] < CENTRE[0] - 0.02).mean() > 0.1
+
+
+def test_superquadric_recovers_an_ellipsoid():
+    rng = np.random.default_rng(2)
+    radii = np.array([0.04, 0.025, 0.03])
+    u = rng.normal(size=(800, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    pts = u * radii
+    nrm = pts / radii**2
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    belief = create("completer", "superquadric").complete(cloud_of(pts + CENTRE, nrm), 512, rng=rng)
+    np.testing.assert_allclose(sorted(belief.info["scales_m"]), sorted(radii), rtol=0.05)
+    np.testing.assert_allclose(belief.info["centre_m"], CENTRE, atol=2e-3)
+
+
+def test_gpis_is_less_certain_far_from_contacts():
+    cloud = sphere_patch_cloud(np.random.default_rng(3), n=400, cap=0.7)
+    belief = create("completer", "gpis").complete(
+        cloud, 512, n_samples=4, rng=np.random.default_rng(0)
+    )
+    near = belief.points[:, 0] > CENTRE[0] + 0.025  # on the touched cap (around +x)
+    far = belief.points[:, 0] < CENTRE[0] - 0.02
+    assert belief.variance[far].mean() > 5 * belief.variance[near].mean()
+    spread = belief.samples.std(axis=0).sum(axis=1)
+    assert spread[far].mean() > spread[near].mean()
+
+
+@pytest.mark.parametrize("name", ["superquadric", "gpis"])
+def test_bad_clouds(name):
+    c = create("completer", name)
+    one = cloud_of(np.array([[0.5, 0, 0.1]]), np.array([[1.0, 0, 0]]))
+    with pytest.raises(InputError, match="distinct point"):
+        c.complete(one)
+    dup = cloud_of(np.tile([0.5, 0, 0.1], (50, 1)), np.tile([1.0, 0, 0], (50, 1)))
+    with pytest.raises(InputError, match="1 distinct point"):
+        c.complete(dup)
+    cloud = sphere_patch_cloud(np.random.default_rng(0))
+    huge = cloud_of(cloud.points * 1000, cloud.normals)  # mm read as m
+    with pytest.raises(InputError, match=r"expected 0\.001 \.\. 5 m"):
+        c.complete(huge)
+    inf = cloud_of(np.r_[cloud.points, [[np.inf, 0, 0]]], np.r_[cloud.normals, [[1, 0, 0]]])
+    with pytest.raises(InputError, match="NaN or infinite"):
+        c.complete(inf)
+
+
+def test_missing_normals_are_estimated():
+    cloud = sphere_patch_cloud(np.random.default_rng(4), n=500, cap=1.0)
+    bare = cloud_of(cloud.points, np.zeros_like(cloud.points))
+    belief = create("completer", "superquadric").complete(bare, 512, rng=np.random.default_rng(0))
+    r = np.linalg.norm(belief.points - CENTRE, axis=1)
+    assert abs(r.mean() - 0.03) < 3e-3
