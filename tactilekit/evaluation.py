@@ -1,0 +1,83 @@
+"""Completion quality on a dataset split: Chamfer and F-score per category and truncation."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+
+from .data import TactileDataset
+from .interfaces import Completer
+
+
+def evaluate_completer(
+    completer: Completer,
+    dataset: TactileDataset,
+    *,
+    n_points: int = 2048,
+    threshold: float = 0.005,
+    rng: np.random.Generator,
+    limit: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """One row per (record, truncation) sample: Chamfer (mm, normalised), F-score, time."""
+    from .geometry.metrics import chamfer_distance, fscore, normalized_chamfer
+
+    n = len(dataset) if limit is None else min(limit, len(dataset))
+    # Spread a limited evaluation over records and levels instead of the first records.
+    order = (
+        np.arange(len(dataset))
+        if n == len(dataset)
+        else np.linspace(0, len(dataset) - 1, n).round().astype(int)
+    )
+    rows = []
+    for k, i in enumerate(order):
+        cloud, rec, level = dataset.sample(int(i))
+        t0 = time.perf_counter()
+        belief = completer.complete(cloud, n_points=n_points, n_samples=1, rng=rng)
+        dt = time.perf_counter() - t0
+        gt = np.asarray(rec.gt_points, np.float64)
+        f, p, r = fscore(belief.points, gt, threshold)
+        rows.append(
+            {
+                "record": int(rec.mesh_id),
+                "category": rec.category,
+                "truncation": float(level),
+                "contacts": len(cloud),
+                "chamfer_mm": 1000.0 * chamfer_distance(belief.points, gt),
+                "chamfer_norm": normalized_chamfer(belief.points, gt),
+                "fscore": f,
+                "precision": p,
+                "recall": r,
+                "time_s": dt,
+            }
+        )
+        if progress:
+            progress(k + 1, n)
+    return rows
+
+
+def aggregate(rows: Iterable[dict[str, Any]], by: str) -> dict[str, dict[str, float]]:
+    """Means of the metrics grouped by ``by`` ('category' or 'truncation'), plus 'all'."""
+    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for row in rows:
+        groups[str(row[by])].append(row)
+        groups["all"].append(row)
+    keys = ("chamfer_mm", "chamfer_norm", "fscore", "time_s")
+    return {
+        g: {"n": len(rs), **{k: float(np.mean([r[k] for r in rs])) for k in keys}}
+        for g, rs in sorted(groups.items(), key=lambda kv: (kv[0] == "all", kv[0]))
+    }
+
+
+def markdown_table(results: dict[str, dict[str, dict[str, float]]], metric: str) -> str:
+    """A table of ``metric`` with one row per completer and one column per group."""
+    groups = sorted({g for r in results.values() for g in r}, key=lambda g: (g == "all", g))
+    lines = ["| completer | " + " | ".join(groups) + " |", "|---" * (len(groups) + 1) + "|"]
+    for name, table in results.items():
+        cells = [f"{table[g][metric]:.4g}" if g in table else "" for g in groups]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
