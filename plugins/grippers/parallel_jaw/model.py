@@ -1,0 +1,156 @@
+"""A two-finger parallel-jaw gripper with a tactile pad on each jaw, from primitives.
+
+Roughly a Robotiq 2F-85 (85 mm stroke, 22 mm wide fingers, about 15 cm long) without its
+linkage: each jaw is a prismatic joint, both driven by one actuator. It exists to show
+that nothing in tactilekit assumes a hand: it has no tactile palm and no curling
+fingers, so the contact modes that need those refuse it.
+
+Root frame (the mounting face, on tool0 without an adapter), seen from -x (+y on the left)::
+
+               z (approach)
+               ^
+       left jaw |   | right jaw          pads (16 x 8) on the inner faces,
+       +y side  |   | -y side            normals facing each other
+             +-------+  z = 0.100 m: body top, jaws slide along y
+             |  body |
+             +-------+  z = 0.0135 m: coupling
+               |___|    z = 0: flange
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
+
+STROKE = 0.085  # m, jaws fully open: 85 mm between the pads
+COUPLING = (0.0375, 0.0135)  # radius, height, m
+BODY = ((-0.020, 0.020), (-0.0375, 0.0375), (0.0135, 0.100))  # x, y, z extents, m
+JAW = {"thickness": 0.008, "half_width": 0.011, "z": (-0.015, 0.050)}  # in the jaw frame
+PAD = {"rows": 16, "cols": 8, "pitch": 0.0025, "centre_z": 0.025}  # rows along z
+MAX_FORCE = 20.0  # N: the 2F-85's lowest grip force setting, gentle enough to explore
+MASS = {"body": 0.85, "jaw": 0.03}  # kg
+
+
+def _box_xml(
+    size: tuple[float, float, float], centre: tuple[float, float, float], rgba: str
+) -> str:
+    s = " ".join(f"{v:.6g}" for v in size)
+    c = " ".join(f"{v:.6g}" for v in centre)
+    geom = f'<origin xyz="{c}" rpy="0 0 0"/><geometry><box size="{s}"/></geometry>'
+    return (
+        f'    <visual>{geom}<material name=""><color rgba="{rgba}"/></material></visual>\n'
+        f"    <collision>{geom}</collision>"
+    )
+
+
+def _jaw_geometry(side: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Size and centre of a jaw's box in its frame; ``side`` +1 (left, +y) or -1 (right).
+
+    The jaw frame lies on the pad face; the jaw body extends away from the other jaw.
+    """
+    t, w, (z0, z1) = JAW["thickness"], JAW["half_width"], JAW["z"]
+    return (2 * w, t, z1 - z0), (0.0, side * t / 2, (z0 + z1) / 2)
+
+
+class ParallelJaw(Gripper):
+    """Two-finger parallel gripper (2F-85-like, 85 mm stroke), a 16 x 8 pad per jaw."""
+
+    name = "parallel-jaw"
+    capabilities = frozenset({"fingers", "power-grasp"})
+
+    joint_names = ("left_jaw_joint", "right_jaw_joint")
+
+    @cached_property
+    def _urdf(self) -> str:
+        (x0, x1), (y0, y1), (z0, z1) = BODY
+        body = _box_xml((x1 - x0, y1 - y0, z1 - z0), (0, 0, (z0 + z1) / 2), "0.2 0.2 0.22 1")
+        r, hc = COUPLING
+        cyl = f'<origin xyz="0 0 {hc / 2:.6g}" rpy="0 0 0"/><geometry><cylinder radius="{r}"'
+        cyl += f' length="{hc}"/></geometry>'
+        # Inertial frame on the link frame: pybullet reports a base's pose at its
+        # inertial frame, and this keeps that pose equal to the flange's.
+        ib = MASS["body"] * 0.002
+        parts = [
+            '<?xml version="1.0"?>\n<robot name="parallel_jaw">',
+            '  <link name="flange">',
+            f'    <inertial><origin xyz="0 0 0"/><mass value="{MASS["body"]}"/><inertia'
+            f' ixx="{ib:.6g}" ixy="0" ixz="0" iyy="{ib:.6g}" iyz="0"'
+            f' izz="{ib / 2:.6g}"/></inertial>',
+            f'    <visual>{cyl}<material name=""><color rgba="0.5 0.5 0.5 1"/></material></visual>',
+            f"    <collision>{cyl}</collision>",
+            body,
+            "  </link>",
+        ]
+        for side, name in ((1, "left"), (-1, "right")):
+            size, centre = _jaw_geometry(side)
+            ij = MASS["jaw"] * 1e-4
+            parts += [
+                f'  <link name="{name}_jaw">',
+                f'    <inertial><origin xyz="{" ".join(f"{v:.6g}" for v in centre)}"/>'
+                f'<mass value="{MASS["jaw"]}"/><inertia ixx="{ij:.3g}" ixy="0" ixz="0"'
+                f' iyy="{ij:.3g}" iyz="0" izz="{ij:.3g}"/></inertial>',
+                _box_xml(size, centre, "0.3 0.3 0.3 1"),
+                "  </link>",
+                f'  <joint name="{name}_jaw_joint" type="prismatic">',
+                f'    <parent link="flange"/><child link="{name}_jaw"/>',
+                f'    <origin xyz="0 {side * STROKE / 2:.6g} {z1:.6g}" rpy="0 0 0"/>',
+                # Positive travel closes: each jaw moves towards the other.
+                f'    <axis xyz="0 {-side} 0"/>',
+                f'    <limit lower="0" upper="{STROKE / 2:.6g}" effort="{MAX_FORCE}"'
+                ' velocity="0.15"/>',
+                "  </joint>",
+            ]
+        parts.append("</robot>\n")
+        return "\n".join(parts)
+
+    @cached_property
+    def _taxels(self) -> TaxelLayout:
+        rows, cols, pitch = PAD["rows"], PAD["cols"], PAD["pitch"]
+        r = (np.arange(rows) - (rows - 1) / 2) * pitch + PAD["centre_z"]
+        c = (np.arange(cols) - (cols - 1) / 2) * pitch
+        rr, cc = np.meshgrid(r, c, indexing="ij")  # row-major: rows along z, columns along x
+        face = np.column_stack([cc.ravel(), np.zeros(rr.size), rr.ravel()])
+        n = len(face)
+        layout = TaxelLayout(
+            links=np.array(["left_jaw"] * n + ["right_jaw"] * n, dtype=object),
+            positions=np.vstack([face, face]),
+            # Pads face each other: the left jaw (+y) looks along -y, the right along +y.
+            normals=np.vstack(
+                [np.tile([0.0, -1.0, 0.0], (n, 1)), np.tile([0.0, 1.0, 0.0], (n, 1))]
+            ),
+            sensor_ids=np.r_[np.zeros(n), np.ones(n)].astype(np.int32),
+            sensor_names=["left_pad", "right_pad"],
+        )
+        for a in (layout.links, layout.positions, layout.normals, layout.sensor_ids):
+            a.flags.writeable = False
+        return layout
+
+    def urdf(self) -> str:
+        return self._urdf
+
+    def mount(self) -> np.ndarray:
+        """(4, 4) float64: identity; the coupling is part of the gripper."""
+        return np.eye(4)
+
+    def palm_frame(self) -> np.ndarray:
+        """(4, 4) float64: midway between the pad centres. A parallel jaw's approach
+        direction is its axis, so z (towards what it touches) is the root's z, y the
+        jaw travel axis (towards the left jaw) and x = y cross z: the root's axes."""
+        T = np.eye(4)
+        T[2, 3] = BODY[2][1] + PAD["centre_z"]
+        return T
+
+    def finger_groups(self) -> list[FingerGroup]:
+        half = STROKE / 2
+        return [FingerGroup("jaws", self.joint_names, (0.0, 0.0), (half, half), MAX_FORCE)]
+
+    def taxels(self) -> TaxelLayout:
+        return self._taxels
+
+    @property
+    def sensor_shapes(self) -> dict[str, tuple[int, int]]:
+        """(rows, cols) of each tactile array by sensor name; taxels are row-major."""
+        return {"left_pad": (PAD["rows"], PAD["cols"]), "right_pad": (PAD["rows"], PAD["cols"])}
