@@ -136,9 +136,14 @@ class Robot(ABC):
     Every motion records tactile readings and the executed joint trajectory; a contact
     mode reads them back with :meth:`take_readings` and :meth:`take_trajectory`.
     Directions and axes are (3,) float64 in the world frame.
+
+    ``status`` says how the last motion ended: ``"ok"``, ``"contact"``,
+    ``"no-contact"``, ``"table"``, ``"lost-contact"``, ``"unreachable"`` or
+    ``"collision"``; contact modes copy it into the interaction's info.
     """
 
     gripper: Gripper
+    status: str = "ok"
 
     @abstractmethod
     def palm_pose(self) -> np.ndarray:
@@ -184,6 +189,10 @@ class Robot(ABC):
         """
 
     @abstractmethod
+    def execute(self, trajectory: Trajectory) -> None:
+        """Follow a planned joint trajectory of the arm, recording it."""
+
+    @abstractmethod
     def read_tactile(self) -> TactileFrame:
         """The taxels in contact now."""
 
@@ -222,10 +231,12 @@ class ContactMode(ABC):
         robot.take_readings()
         robot.take_trajectory()
         travelled = robot.approach_until_contact(start[:3, 2], self.approach_distance)
-        info: dict[str, Any] = {"approach_distance": travelled}
+        info: dict[str, Any] = {"approach_distance": travelled, "approach_status": robot.status}
         if travelled is not None:
             info.update(self.interact(robot, rng) or {})
-        cloud = robot.take_readings()
+            info["status"] = robot.status
+        # A taxel resting on the surface is read at every control step; keep it once.
+        cloud = robot.take_readings().unique()
         cloud.interaction[:] = index
         traj = robot.take_trajectory()
         return Interaction(

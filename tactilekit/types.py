@@ -150,6 +150,19 @@ class TactileCloud:
     def select(self, mask_or_index: np.ndarray) -> TactileCloud:
         return TactileCloud(**{k: getattr(self, k)[mask_or_index] for k in _CLOUD_FIELDS})
 
+    def unique(self, resolution: float = 5e-4) -> TactileCloud:
+        """The first reading of each (taxel, position within ``resolution`` m), in order.
+
+        A taxel held still against the surface is read at every control step; the
+        repeats add no geometry, only weight.
+        """
+        if not len(self):
+            return self
+        cells = np.floor(self.points / resolution).astype(np.int64)
+        keys = np.column_stack([self.taxel_ids.astype(np.int64), cells])
+        _, first = np.unique(keys, axis=0, return_index=True)
+        return self.select(np.sort(first))
+
     def truncate(self, fraction: float) -> TactileCloud:
         """Drop the newest ``fraction`` of the contacts (reverse chronological truncation).
 

@@ -78,6 +78,9 @@ class RecordingRobot(Robot):
             ("move", np.asarray(translation), rotation_axis, angle, close_groups, keep_palm_contact)
         )
 
+    def execute(self, trajectory):
+        self.calls.append(("execute", trajectory))
+
     def read_tactile(self):
         return TactileFrame.empty()
 

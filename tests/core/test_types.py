@@ -70,3 +70,11 @@ def test_trajectory_cost_duration_concat():
         Trajectory(names, [[0, 0], [1, 1]], [1, 0])
     with pytest.raises(InputError):
         t.concat(Trajectory(("x", "y"), [[0, 0]], [0]))
+
+
+def test_unique_keeps_first_reading_per_taxel_and_place():
+    f = frame(5, 0, 0.0)
+    cloud = TactileCloud().add(f).add(f).add(frame(5, 1, 1.0))
+    u = cloud.unique()
+    assert len(u) == 10
+    assert list(u.interaction) == [0] * 5 + [1] * 5  # order kept, first occurrence wins

@@ -1,0 +1,223 @@
+"""Simulator figures: sensing step, approach, closing, is_valid throughput, IK batches.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_sim.py [--repeats 200] [--ik-batch 100 500] [--json]
+
+Targets: one sensing step over ~1000 taxels against a primitive <= 1 ms. The gripper is
+the ``inspire`` plugin when it is installed (1062 taxels), else a synthetic gripper with
+a 1000-taxel palm.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch is imported
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
+
+
+class GridGripper(Gripper):
+    """Fallback: a box palm with a 25 x 40 taxel grid and one finger."""
+
+    name = "bench-grid"
+    capabilities = frozenset({"palm", "fingers"})
+
+    def urdf(self) -> str:
+        inertia = '<inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/>'
+        return f"""<?xml version="1.0"?>
+<robot name="grid">
+  <link name="base"><inertial><mass value="0.3"/>{inertia}</inertial>
+    <collision><origin xyz="-0.005 0 0.06"/><geometry><box size="0.01 0.08 0.12"/></geometry>
+    </collision></link>
+  <link name="finger"><inertial><mass value="0.02"/>{inertia}</inertial>
+    <collision><origin xyz="0 0 0.03"/><geometry><box size="0.01 0.02 0.06"/></geometry>
+    </collision></link>
+  <joint name="finger_joint" type="revolute"><parent link="base"/><child link="finger"/>
+    <origin xyz="-0.01 0 0.12"/><axis xyz="0 1 0"/>
+    <limit lower="0" upper="1.5" effort="1" velocity="1"/></joint>
+</robot>"""
+
+    def mount(self) -> np.ndarray:
+        T = np.eye(4)
+        T[2, 3] = 0.02
+        return T
+
+    def palm_frame(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = np.array([[0, 0, 1], [0, -1, 0], [1, 0, 0]], float)
+        T[2, 3] = 0.06
+        return T
+
+    def finger_groups(self) -> list[FingerGroup]:
+        return [FingerGroup("finger", ("finger_joint",), (0.0,), (1.5,))]
+
+    def taxels(self) -> TaxelLayout:
+        y, z = np.meshgrid(np.linspace(-0.035, 0.035, 25), np.linspace(0.005, 0.115, 40))
+        pos = np.stack([np.zeros(y.size), y.ravel(), z.ravel()], 1)
+        nrm = np.tile([1.0, 0, 0], (len(pos), 1))
+        return TaxelLayout(["base"] * len(pos), pos, nrm, np.zeros(len(pos)), ["palm"])
+
+
+def gripper() -> Gripper:
+    try:
+        from tactilekit_plugins.grippers.inspire.model import InspireHand
+
+        return InspireHand()
+    except Exception:  # plugin missing or broken: the benchmark still runs
+        return GridGripper()
+
+
+def palm_pose(position, normal, axis) -> np.ndarray:
+    z = np.asarray(normal, float)
+    x = np.asarray(axis, float)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, position
+    return T
+
+
+def timed(fn, repeats: int) -> float:
+    """Median wall time of ``fn()`` over ``repeats`` calls, s."""
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def shape(kind: str):
+    from tactilekit.geometry import Box, Cylinder, Sphere
+
+    return {
+        "sphere": Sphere(0.045),
+        "box": Box([0.09, 0.09, 0.09]),
+        "cylinder": Cylinder(0.04, 0.12),
+    }[kind]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=200, help="timing repeats per figure")
+    ap.add_argument("--ik-batch", type=int, nargs="+", default=[100, 500])
+    ap.add_argument("--valid-batch", type=int, default=1000)
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args()
+
+    import torch
+
+    torch.set_num_threads(min(2, os.cpu_count() or 1))
+    from tactilekit.kinematics import UR5E_HOME
+    from tactilekit.sim import SimRobot, World
+
+    g = gripper()
+    out: dict[str, object] = {
+        "gripper": g.name,
+        "taxels": len(g.taxels()),
+        "machine": f"{platform.machine()} {os.cpu_count()} cpus",
+        "torch_threads": torch.get_num_threads(),
+    }
+
+    # sensing: palm pressed 0.5 mm into the top of each primitive (many contacts), and
+    # the same hand 5 cm above (none)
+    for kind in ("sphere", "box", "cylinder"):
+        with World(shape(kind), g, arm=False) as w:
+            r = SimRobot(w)
+            top = w.shape.bounds[1, 2]
+            cx, cy = w.shape.pose[:2, 3]
+            for label, h in (("contact", -0.0005), ("free", 0.05)):
+                r.reset_palm_pose(palm_pose([cx, cy, top + h], [0, 0, -1], [1, 0, 0]))
+
+                def step(w=w, r=r):
+                    w.version += 1  # invalidate the cache: a full step every time
+                    return r.sensor.read()
+
+                n = len(step())
+                out[f"sense_{kind}_{label}_ms"] = timed(step, args.repeats) * 1e3
+                out[f"sense_{kind}_{label}_contacts"] = n
+
+    # approach and closing, floating and on the arm
+    for arm in (False, True):
+        tag = "arm" if arm else "floating"
+        with World(shape("box"), g, arm=arm) as w:
+            r = SimRobot(w)
+            top = w.shape.bounds[1, 2]
+            start = palm_pose([0.45, 0.0, top + 0.15], [0, 0, -1], [0, 1, 0])
+            r.reset_palm_pose(start)
+            q0 = w.arm_q
+
+            def approach(r=r, w=w, q0=q0, start=start):
+                if q0 is not None:
+                    w.set_arm(q0)
+                else:
+                    r.reset_palm_pose(start)
+                r.open_hand()
+                d = r.approach_until_contact(np.array([0, 0, -1.0]), 0.3)
+                r.take_readings()
+                r.take_trajectory()
+                return d
+
+            d = approach()
+            out[f"approach_{tag}_ms"] = timed(approach, max(5, args.repeats // 10)) * 1e3
+            out[f"approach_{tag}_distance_m"] = d
+            out[f"approach_{tag}_status"] = r.status
+
+            def close(r=r):
+                r.set_actuation({n: 0.0 for n in r.groups})
+                res = r.close_until_contact()
+                r.take_readings()
+                r.take_trajectory()
+                return res
+
+            close()
+            out[f"close_{tag}_ms"] = timed(close, max(5, args.repeats // 10)) * 1e3
+
+            def roll(r=r):
+                r.move_keeping_contact(np.zeros(3), r.palm_pose()[:3, 0], np.deg2rad(10))
+                r.move_keeping_contact(np.zeros(3), r.palm_pose()[:3, 0], np.deg2rad(-10))
+                r.take_readings()
+                r.take_trajectory()
+
+            r.open_hand()
+            out[f"roll_20deg_{tag}_ms"] = timed(roll, 5) * 1e3
+            out[f"roll_{tag}_status"] = r.status
+
+            if arm:
+                rng = np.random.default_rng(0)
+                Q = UR5E_HOME + rng.uniform(-1.0, 1.0, (args.valid_batch, 6))
+                t = time.perf_counter()
+                v = w.is_valid(Q)
+                dt = time.perf_counter() - t
+                out["is_valid_per_s"] = args.valid_batch / dt
+                out["is_valid_fraction_valid"] = float(v.mean())
+
+                kin = w.kin
+                for k in args.ik_batch:
+                    targets = kin.palm_fk(UR5E_HOME + rng.uniform(-0.8, 0.8, (k, 6)))
+                    t = time.perf_counter()
+                    _, ok = kin.ik(targets)
+                    out[f"ik_{k}_s"] = time.perf_counter() - t
+                    out[f"ik_{k}_ok"] = float(ok.mean())
+                    t = time.perf_counter()
+                    _, ok = kin.ik(targets, seed=UR5E_HOME)
+                    out[f"ik_{k}_seeded_s"] = time.perf_counter() - t
+                    out[f"ik_{k}_seeded_ok"] = float(ok.mean())
+
+    if args.json:
+        print(json.dumps(out))
+        return
+    width = max(len(k) for k in out)
+    for k, v in out.items():
+        print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,189 @@
+"""Point-cloud metrics: Chamfer distance, F-score, contact volume, coverage distance.
+
+All distances are Euclidean (L2, not squared) and in metres unless a function says
+otherwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from tactilekit.errors import InputError
+from tactilekit.geometry._checks import as_cloud
+from tactilekit.geometry.normalize import Normalization, fit_normalization
+
+__all__ = [
+    "chamfer_distance",
+    "contact_volume",
+    "coverage_distance",
+    "fscore",
+    "nearest_distances",
+    "normalized_chamfer",
+]
+
+# below this many queries, the thread start-up of workers=-1 costs more than it saves
+_PARALLEL_MIN = 20_000
+
+
+def _workers(n: int) -> int:
+    return -1 if n >= _PARALLEL_MIN else 1
+
+
+def nearest_distances(points: ArrayLike, reference: ArrayLike) -> NDArray:
+    """Distance from each point to its nearest neighbour in ``reference``.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    reference : (m, 3) float64
+
+    Returns
+    -------
+    distances : (n,) float64
+      Metres.
+    """
+    p = as_cloud(points, "points")
+    r = as_cloud(reference, "reference cloud")
+    d, _ = cKDTree(r).query(p, k=1, workers=_workers(len(p)))
+    return d
+
+
+def chamfer_distance(
+    a: ArrayLike, b: ArrayLike, normalize_by: Normalization | ArrayLike | None = None
+) -> float:
+    """Symmetric Chamfer distance: the mean of the two mean nearest-neighbour distances.
+
+    ``CD(A, B) = 0.5 * (mean_{a in A} min_{b in B} |a - b| + mean_{b in B} min_{a in A} |a - b|)``
+
+    with ``|.|`` the Euclidean norm (not squared).
+
+    Parameters
+    ----------
+    a : (n, 3) float64
+    b : (m, 3) float64
+      Metres.
+    normalize_by : Normalization, (k, 3) float64 or None
+      Divide the result by this normalisation's scale (a cloud is fitted with eq. 2,
+      lambda = 1). None returns metres.
+
+    Returns
+    -------
+    distance : float
+      Metres, or unitless when normalised.
+    """
+    a = as_cloud(a, "first cloud")
+    b = as_cloud(b, "second cloud")
+    da, _ = cKDTree(b).query(a, k=1, workers=_workers(len(a)))
+    db, _ = cKDTree(a).query(b, k=1, workers=_workers(len(b)))
+    cd = 0.5 * (float(da.mean()) + float(db.mean()))
+    if normalize_by is None:
+        return cd
+    norm = (
+        normalize_by if isinstance(normalize_by, Normalization) else fit_normalization(normalize_by)
+    )
+    return cd / norm.scale
+
+
+def normalized_chamfer(pred: ArrayLike, gt: ArrayLike, by: Normalization | None = None) -> float:
+    """Chamfer distance divided by a normalisation scale (unitless).
+
+    Parameters
+    ----------
+    pred : (n, 3) float64
+    gt : (m, 3) float64
+      Metres.
+    by : Normalization or None
+      Whose scale to divide by; default the ground truth's own (eq. 2, lambda = 1).
+      Beware that a complete sphere's own scale is close to zero (all its points are
+      equidistant from the centroid); pass the input cloud's normalisation to measure
+      in the model's frame instead.
+
+    Returns
+    -------
+    distance : float
+    """
+    return chamfer_distance(pred, gt, normalize_by=by if by is not None else gt)
+
+
+def fscore(pred: ArrayLike, gt: ArrayLike, threshold: float) -> tuple[float, float, float]:
+    """F-score at a distance threshold.
+
+    precision = fraction of ``pred`` within ``threshold`` of ``gt``;
+    recall = fraction of ``gt`` within ``threshold`` of ``pred``;
+    f = 2 precision recall / (precision + recall), 0 when both are 0.
+
+    Parameters
+    ----------
+    pred : (n, 3) float64
+    gt : (m, 3) float64
+      Metres.
+    threshold : float
+      Metres, > 0 (a point exactly at the threshold counts).
+
+    Returns
+    -------
+    f, precision, recall : float
+    """
+    if not (np.isfinite(threshold) and threshold > 0):
+        raise InputError(f"F-score threshold must be a positive distance, got {threshold!r}")
+    p = as_cloud(pred, "predicted cloud")
+    g = as_cloud(gt, "ground-truth cloud")
+    dp, _ = cKDTree(g).query(p, k=1, workers=_workers(len(p)))
+    dg, _ = cKDTree(p).query(g, k=1, workers=_workers(len(g)))
+    precision = float((dp <= threshold).mean())
+    recall = float((dg <= threshold).mean())
+    total = precision + recall
+    f = 0.0 if total == 0 else 2 * precision * recall / total
+    return f, precision, recall
+
+
+def contact_volume(points: ArrayLike, voxel: float = 1e-3) -> float:
+    """Volume of the voxels (of side ``voxel``) that hold at least one point.
+
+    The grid is anchored at the world origin: voxel ``i`` along an axis spans
+    ``[i * voxel, (i + 1) * voxel)``. The paper voxelises the accumulated tactile cloud
+    at 1 mm and reports mm^3; this returns m^3 (multiply by 1e9 for mm^3).
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+      Metres; an empty cloud (an interaction that touched nothing) has volume 0.
+    voxel : float
+      Voxel side, metres.
+
+    Returns
+    -------
+    volume : float
+      Cubic metres.
+    """
+    if not (np.isfinite(voxel) and voxel > 0):
+        raise InputError(f"voxel size must be a positive length, got {voxel!r}")
+    p = as_cloud(points, "contact cloud", allow_empty=True)
+    if len(p) == 0:
+        return 0.0
+    idx = np.floor(p / voxel).astype(np.int64)
+    occupied = len(np.unique(idx, axis=0))
+    return float(occupied) * voxel**3
+
+
+def coverage_distance(pred: ArrayLike, measured: ArrayLike) -> NDArray:
+    """d_min of each predicted point to the measured (tactile) cloud.
+
+    Parameters
+    ----------
+    pred : (n, 3) float64
+      Predicted shape points, metres.
+    measured : (m, 3) float64
+      Accumulated contact points, metres.
+
+    Returns
+    -------
+    d_min : (n,) float64
+      Metres.
+    """
+    p = as_cloud(pred, "predicted cloud")
+    m = as_cloud(measured, "measured cloud")
+    d, _ = cKDTree(m).query(p, k=1, workers=_workers(len(p)))
+    return d

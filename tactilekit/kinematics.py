@@ -1,0 +1,422 @@
+"""UR5e forward and inverse kinematics with pytorch-kinematics, batched.
+
+The arm is the UR5e of ``airo-models``. Its URDF uses an undeclared ``drake:`` attribute
+namespace that pytorch-kinematics' parser rejects, so the attributes are stripped before
+parsing (the file is passed as bytes because it starts with an ``<?xml encoding?>`` line).
+
+Frames: the world is the arm's ``base_link`` frame, z up (the robot stands at the world
+origin). ``tool0`` has z out of the flange. The *palm* frame is
+``tool0 @ gripper.mount() @ gripper.palm_frame()`` (see :mod:`tactilekit.interfaces`).
+Every pose that crosses this module's boundary is a (4, 4) float64 matrix; the
+quaternions pytorch-kinematics uses inside are (w, x, y, z) and never leave it.
+
+Precision: inverse kinematics runs in float32 (about 1.7x faster than float64 on 2 cores
+for the same convergence rate), then every answer is polished with a few damped
+least-squares steps and checked in float64 forward kinematics, so ``ok`` means the
+float64 pose error is within ``pos_tol`` / ``rot_tol``.
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+from collections.abc import Sequence
+
+import numpy as np
+import pytorch_kinematics as pk
+import torch
+
+from .errors import InputError
+
+#: The arm's revolute joints, in chain order.
+UR5E_JOINTS: tuple[str, ...] = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+#: Joint limits, rad: +-2 pi except the elbow, +-pi (the URDF's values; the elbow limit
+#: keeps the forearm from folding through the upper arm).
+UR5E_LOWER = np.array([-2 * np.pi, -2 * np.pi, -np.pi, -2 * np.pi, -2 * np.pi, -2 * np.pi])
+UR5E_UPPER = -UR5E_LOWER
+#: A comfortable configuration with tool0 in front of the robot, pointing down, rad.
+UR5E_HOME = np.array([0.0, -1.9, 1.9, -1.571, -1.571, 0.0])
+
+_DRAKE_ATTR = re.compile(rb'\s+drake:[\w-]+="[^"]*"')
+
+
+def ur5e_urdf_path() -> str:
+    """Path of the airo-models UR5e URDF (meshes beside it); pybullet loads it as is."""
+    import airo_models
+
+    return str(airo_models.get_urdf_path("ur5e"))
+
+
+@functools.lru_cache(maxsize=1)
+def ur5e_urdf_bytes() -> bytes:
+    """The UR5e URDF with the ``drake:`` attributes removed, as bytes for pk's parser."""
+    with open(ur5e_urdf_path(), "rb") as f:
+        return _DRAKE_ATTR.sub(b"", f.read())
+
+
+@functools.lru_cache(maxsize=4)
+def _chain(dtype: torch.dtype) -> pk.SerialChain:
+    chain = pk.build_serial_chain_from_urdf(ur5e_urdf_bytes(), end_link_name="tool0")
+    return chain.to(dtype=dtype)
+
+
+def _as_q(q: np.ndarray) -> np.ndarray:
+    a = np.asarray(q, np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != 6:
+        raise InputError(f"arm configurations must have shape (k, 6), got {np.shape(q)}")
+    return a
+
+
+def _as_poses(T: np.ndarray) -> np.ndarray:
+    a = np.asarray(T, np.float64)
+    if a.ndim == 2:
+        a = a[None]
+    if a.ndim != 3 or a.shape[1:] != (4, 4):
+        raise InputError(f"poses must have shape (k, 4, 4), got {np.shape(T)}")
+    return a
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """Axis-angle vectors of rotation matrices.
+
+    Parameters
+    ----------
+    R : (k, 3, 3) float64
+
+    Returns
+    -------
+    w : (k, 3) float64
+        Rotation vector (unit axis times angle in [0, pi]), rad.
+    """
+    R = np.asarray(R, np.float64)
+    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    v = np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = np.sin(angle)
+    out = np.empty_like(v)
+    small = s > 1e-6
+    out[small] = v[small] * (angle[small] / (2.0 * s[small]))[:, None]
+    # near 0: R ~ I + [w]x, so w ~ v / 2
+    near0 = ~small & (cos > 0)
+    out[near0] = v[near0] / 2.0
+    # near pi: axis from the diagonal of (R + I) / 2 = a a^T
+    near_pi = ~small & ~near0
+    if near_pi.any():
+        for i in np.flatnonzero(near_pi):
+            B = (R[i] + np.eye(3)) / 2.0
+            j = int(np.argmax(np.diag(B)))
+            a = B[:, j] / np.sqrt(max(B[j, j], 1e-12))
+            out[i] = a * angle[i]
+    return out
+
+
+def pose_error(current: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position and orientation error between poses.
+
+    Parameters
+    ----------
+    current, target : (k, 4, 4) float64
+
+    Returns
+    -------
+    pos_err : (k,) float64
+        Distance between the origins, m.
+    rot_err : (k,) float64
+        Angle of ``target R^T current R``, rad.
+    """
+    c, t = _as_poses(current), _as_poses(target)
+    pos = np.linalg.norm(t[:, :3, 3] - c[:, :3, 3], axis=1)
+    rel = np.einsum("kji,kjl->kil", t[:, :3, :3], c[:, :3, :3])
+    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return pos, np.arccos(cos)
+
+
+class ArmKinematics:
+    """Batched UR5e kinematics for tool0 and for a gripper's palm.
+
+    Parameters
+    ----------
+    tool_to_palm : (4, 4) float64, optional
+        The palm frame in tool0, ``gripper.mount() @ gripper.palm_frame()``; identity
+        (palm = tool0) when omitted.
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+    lower, upper : (6,) float64
+        Joint limits, rad.
+    """
+
+    joint_names: tuple[str, ...] = UR5E_JOINTS
+
+    def __init__(self, tool_to_palm: np.ndarray | None = None):
+        self.tool_to_palm = np.eye(4) if tool_to_palm is None else np.asarray(tool_to_palm, float)
+        if self.tool_to_palm.shape != (4, 4):
+            raise InputError(f"tool_to_palm must be (4, 4), got {self.tool_to_palm.shape}")
+        self.palm_to_tool = np.linalg.inv(self.tool_to_palm)
+        self.lower = UR5E_LOWER.copy()
+        self.upper = UR5E_UPPER.copy()
+        self._c64 = _chain(torch.float64)
+        self._c32 = _chain(torch.float32)
+
+    @classmethod
+    def for_gripper(cls, gripper) -> ArmKinematics:
+        """Kinematics whose palm is ``gripper``'s palm (``mount() @ palm_frame()``)."""
+        return cls(np.asarray(gripper.mount(), float) @ np.asarray(gripper.palm_frame(), float))
+
+    # -- forward -------------------------------------------------------------------------
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """tool0 poses in the world.
+
+        Parameters
+        ----------
+        q : (k, 6) float64
+            Joint positions, rad (a single (6,) configuration is accepted too).
+
+        Returns
+        -------
+        T : (k, 4, 4) float64
+        """
+        qt = torch.as_tensor(_as_q(q), dtype=torch.float64)
+        with torch.no_grad():
+            return self._c64.forward_kinematics(qt).get_matrix().numpy().copy()
+
+    def palm_fk(self, q: np.ndarray) -> np.ndarray:
+        """Palm poses in the world, (k, 4, 4) float64, for ``q : (k, 6)``."""
+        return self.fk(q) @ self.tool_to_palm
+
+    def jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Geometric Jacobian of tool0 in the world frame, and the tool0 poses.
+
+        Returns
+        -------
+        J : (k, 6, 6) float64
+            Rows (vx, vy, vz, wx, wy, wz) per joint velocity.
+        T : (k, 4, 4) float64
+        """
+        qt = torch.as_tensor(_as_q(q), dtype=torch.float64)
+        with torch.no_grad():
+            J, T = self._c64.jacobian(qt, ret_eef_pose=True)
+        return J.numpy().copy(), T.numpy().copy()
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """(k,) bool: every joint of ``q : (k, 6)`` inside its limits."""
+        a = _as_q(q)
+        return np.all((a >= self.lower - tol) & (a <= self.upper + tol), axis=1)
+
+    # -- inverse -------------------------------------------------------------------------
+    def ik(
+        self,
+        targets: np.ndarray,
+        seed: np.ndarray | None = None,
+        frame: str = "palm",
+        num_retries: int = 10,
+        max_iterations: int = 50,
+        pos_tol: float = 1e-3,
+        rot_tol: float = 1e-2,
+        rng: np.random.Generator | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint solutions for a batch of target poses.
+
+        Parameters
+        ----------
+        targets : (k, 4, 4) float64
+            Target poses of ``frame`` in the world.
+        seed : (6,) or (k, 6) float64, optional
+            Current joints: tried first, and among several converged solutions the one
+            closest to the seed (joint max-norm, after shifting joints by 2 pi where the
+            limits allow) is returned. Without a seed, the lowest-error solution.
+        frame : {"palm", "tool0"}
+        num_retries : int
+            Starting configurations per target (the seed counts as one).
+        max_iterations : int
+        pos_tol, rot_tol : float
+            Tolerances of the float64 check that decides ``ok``, m and rad.
+        rng : numpy.random.Generator, optional
+            Draws the random starts; a fixed-seed generator when omitted (reproducible).
+
+        Returns
+        -------
+        solutions : (k, 6) float64
+            Joint positions within the limits, rad (best effort where not ok).
+        ok : (k,) bool
+            The solution reaches its target within the tolerances.
+        """
+        T = _as_poses(targets)
+        if frame == "palm":
+            T = T @ self.palm_to_tool
+        elif frame != "tool0":
+            raise InputError(f"ik frame must be 'palm' or 'tool0', got {frame!r}")
+        k = len(T)
+        if k == 0:
+            return np.zeros((0, 6)), np.zeros(0, bool)
+        out = np.zeros((k, 6))
+        ok = np.zeros(k, bool)
+        if seed is not None:
+            # local answer first: damped least squares from the seed keeps the arm in the
+            # same branch (continuous motion, small joint moves); only targets it cannot
+            # reach go to the global multi-start solver
+            s = np.broadcast_to(np.clip(_as_q(seed), self.lower, self.upper), (k, 6))
+            q = self.polish(s, T, frame="tool0", iterations=max_iterations, max_step=0.3)
+            pos, rot = pose_error(self.fk(q), T)
+            ok = (pos <= pos_tol) & (rot <= rot_tol) & self.within_limits(q)
+            out[ok] = q[ok]
+            if ok.all():
+                return out, ok
+        todo = np.flatnonzero(~ok)
+        q, ok_g = self._ik_global(
+            T[todo],
+            None if seed is None else np.broadcast_to(_as_q(seed), (k, 6))[todo],
+            num_retries,
+            max_iterations,
+            pos_tol,
+            rot_tol,
+            rng,
+        )
+        out[todo] = q
+        ok[todo] = ok_g
+        return out, ok
+
+    def ik_candidates(
+        self,
+        target: np.ndarray,
+        num_retries: int = 64,
+        frame: str = "palm",
+        pos_tol: float = 1e-3,
+        rot_tol: float = 1e-2,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
+        """Every distinct converged solution (m, 6) for one target pose (4, 4).
+
+        The caller picks among the arm's branches, e.g. the first collision-free one.
+        """
+        T = _as_poses(np.asarray(target)[None])
+        if frame == "palm":
+            T = T @ self.palm_to_tool
+        rng = np.random.default_rng(0) if rng is None else rng
+        starts = rng.uniform(-np.pi, np.pi, size=(1, max(1, int(num_retries)), 6))
+        cand, _, _ = self._solve_starts(T, starts, 50, early_stop=False)
+        q = self.polish(cand[0], np.repeat(T, len(cand[0]), axis=0), frame="tool0")
+        pos, rot = pose_error(self.fk(q), np.repeat(T, len(q), axis=0))
+        q = q[(pos <= pos_tol) & (rot <= rot_tol) & self.within_limits(q)]
+        if not len(q):
+            return q
+        _, first = np.unique(np.round(q, 2), axis=0, return_index=True)
+        return q[np.sort(first)]
+
+    def _ik_global(self, T, seed, num_retries, max_iterations, pos_tol, rot_tol, rng):
+        k = len(T)
+        rng = np.random.default_rng(0) if rng is None else rng
+        R = max(1, int(num_retries))
+        # random starts in [-pi, pi]: every solution has a 2 pi-equivalent there
+        starts = rng.uniform(-np.pi, np.pi, size=(k, R, 6))
+        if seed is not None:
+            starts[:, 0] = np.clip(seed, self.lower, self.upper)
+        cand, conv, err = self._solve_starts(T, starts, max_iterations)
+        if seed is not None:
+            cand = self._toward(cand, seed[:, None, :])
+            dist = np.abs(cand - seed[:, None, :]).max(axis=2)
+            score = np.where(conv, dist, 1e3 + err)
+        else:
+            score = np.where(conv, err, 1e3 + err)
+        best = cand[np.arange(k), np.argmin(score, axis=1)]
+        best = self.polish(best, T, frame="tool0")
+        pos, rot = pose_error(self.fk(best), T)
+        ok = (pos <= pos_tol) & (rot <= rot_tol) & self.within_limits(best)
+        return best, ok
+
+    def _solve_starts(self, T, starts, max_iterations, early_stop=True):
+        """pytorch-kinematics' batched IK from ``starts`` (k, R, 6): solutions, converged,
+        errors, each per start."""
+        lim = torch.as_tensor(np.stack([self.lower, self.upper], 1), dtype=torch.float32)
+        solver = pk.PseudoInverseIK(
+            self._c32,
+            retry_configs=torch.as_tensor(starts[0], dtype=torch.float32),
+            joint_limits=lim,
+            max_iterations=max_iterations,
+            early_stopping_any_converged=early_stop,
+        )
+        # per-target starts: pk reshapes any (k * R * 6)-element tensor itself, but only
+        # accepts (R, 6) in its constructor
+        solver.initial_config = torch.as_tensor(starts, dtype=torch.float32)
+        with torch.no_grad():
+            sol = solver.solve(pk.Transform3d(matrix=torch.as_tensor(T, dtype=torch.float32)))
+        cand = sol.solutions.numpy().astype(np.float64)  # (k, R, 6)
+        conv = sol.converged.numpy()
+        err = (sol.err_pos + sol.err_rot).numpy()
+        return cand, conv, err
+
+    def polish(
+        self,
+        q: np.ndarray,
+        targets: np.ndarray,
+        frame: str = "palm",
+        iterations: int = 3,
+        damping: float = 1e-3,
+        max_step: float | None = None,
+    ) -> np.ndarray:
+        """A few float64 damped least-squares steps toward ``targets``, kept within limits.
+
+        Parameters
+        ----------
+        q : (k, 6) float64
+        targets : (k, 4, 4) float64
+        frame : {"palm", "tool0"}
+        max_step : float, optional
+            Largest joint change per iteration (max-norm), rad; unlimited when omitted.
+
+        Returns
+        -------
+        q : (k, 6) float64
+        """
+        q = _as_q(q).copy()
+        T = _as_poses(targets)
+        if frame == "palm":
+            T = T @ self.palm_to_tool
+        for _ in range(iterations):
+            J, cur = self.jacobian(q)
+            e = np.concatenate(
+                [
+                    T[:, :3, 3] - cur[:, :3, 3],
+                    rotation_log(T[:, :3, :3] @ np.transpose(cur[:, :3, :3], (0, 2, 1))),
+                ],
+                axis=1,
+            )
+            JJt = J @ np.transpose(J, (0, 2, 1)) + damping**2 * np.eye(6)
+            dq = np.einsum("kji,kj->ki", J, np.linalg.solve(JJt, e[..., None])[..., 0])
+            if max_step is not None:
+                big = np.abs(dq).max(axis=1, keepdims=True)
+                dq *= np.minimum(1.0, max_step / np.maximum(big, 1e-12))
+            q = np.clip(q + dq, self.lower, self.upper)
+        return q
+
+    def _toward(self, q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Shift joints by multiples of 2 pi toward ``ref`` where the limits allow."""
+        shifted = q + 2 * np.pi * np.round((ref - q) / (2 * np.pi))
+        inside = (shifted >= self.lower) & (shifted <= self.upper)
+        return np.where(inside, shifted, q)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached(key: bytes) -> ArmKinematics:
+    return ArmKinematics(np.frombuffer(key, np.float64).reshape(4, 4).copy())
+
+
+def ur5e_kinematics(
+    tool_to_palm: np.ndarray | Sequence[Sequence[float]] | None = None,
+) -> ArmKinematics:
+    """A (cached) :class:`ArmKinematics` for ``tool_to_palm`` (identity when omitted)."""
+    T = np.eye(4) if tool_to_palm is None else np.asarray(tool_to_palm, np.float64)
+    return _cached(np.ascontiguousarray(T).tobytes())

@@ -1,0 +1,102 @@
+"""Setting up a touch: the world, the robot, and start poses facing the object.
+
+A start pose looks at the object's centre from a direction, at a preset distance
+outside its bounding sphere, with the palm normal pointing at the centre and a yaw
+about that normal. Directions come from the upper hemisphere: the object rests on the
+table, so nothing can come from below.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..interfaces import Gripper
+from .robot import SimRobot
+from .world import DEFAULT_OBJECT_XY, World
+
+#: Start distance of the palm from the object's bounding sphere, m.
+DEFAULT_STANDOFF = 0.04
+#: The object stands on a thin post this high above the table, m: room for the hand
+#: and the UR5e's wrist around it, which a low object on the table top does not leave.
+DEFAULT_PEDESTAL = 0.15
+
+
+def make_robot(
+    shape: Any,
+    gripper: Gripper,
+    arm: bool = False,
+    pedestal: float = DEFAULT_PEDESTAL,
+    **world_options: Any,
+) -> SimRobot:
+    """A :class:`SimRobot` in a new world with ``shape`` on its post in front of the arm."""
+    return SimRobot(World(shape, gripper, arm=arm, pedestal=pedestal, **world_options))
+
+
+def placed(shape: Any, pedestal: float = DEFAULT_PEDESTAL) -> Any:
+    """``shape`` where :func:`make_robot` puts it (world frame), without building a world."""
+    return World._place(shape, DEFAULT_OBJECT_XY, None, pedestal)
+
+
+def bounding_radius(shape: Any) -> float:
+    lo, hi = np.asarray(shape.bounds)
+    return float(np.linalg.norm(hi - lo) / 2.0)
+
+
+def centre(shape: Any) -> np.ndarray:
+    lo, hi = np.asarray(shape.bounds)
+    return (lo + hi) / 2.0
+
+
+def facing_pose(
+    shape: Any, direction: np.ndarray, standoff: float = DEFAULT_STANDOFF, yaw: float = 0.0
+) -> np.ndarray:
+    """Palm pose (4, 4) on ``direction`` from the object's centre, facing the centre.
+
+    Parameters
+    ----------
+    direction : (3,) float64
+        From the object's centre towards the palm (normalised here).
+    standoff : float
+        Gap between the palm and the object's bounding sphere, m.
+    yaw : float
+        Rotation about the palm normal, rad; 0 points the fingers (palm x) as close to
+        world +z as the direction allows, or to world +x when approaching from above.
+    """
+    d = np.asarray(direction, np.float64)
+    norm = np.linalg.norm(d)
+    if norm < 1e-12:
+        raise InputError("an approach direction must be non-zero")
+    d = d / norm
+    z = -d
+    ref = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x0 = ref - (ref @ z) * z
+    x0 /= np.linalg.norm(x0)
+    y0 = np.cross(z, x0)
+    x = np.cos(yaw) * x0 + np.sin(yaw) * y0
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = x, np.cross(z, x), z
+    T[:3, 3] = centre(shape) + (bounding_radius(shape) + standoff) * d
+    return T
+
+
+def random_direction(rng: np.random.Generator, min_elevation: float = np.deg2rad(10.0)):
+    """A unit vector uniform on the sphere's cap above ``min_elevation`` (rad)."""
+    z = rng.uniform(np.sin(min_elevation), 1.0)
+    phi = rng.uniform(-np.pi, np.pi)
+    r = np.sqrt(1.0 - z * z)
+    return np.array([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def random_start_pose(
+    shape: Any, rng: np.random.Generator, standoff: float = DEFAULT_STANDOFF
+) -> np.ndarray:
+    """The dataset heuristic's step 1: a random pose at a preset distance, facing the object."""
+    return facing_pose(shape, random_direction(rng), standoff, rng.uniform(-np.pi, np.pi))
+
+
+#: Default approach of ``tactilekit touch``: from above, fingers pointing away from the
+#: robot, so the arm reaches it and the hand clears the table.
+DEFAULT_DIRECTION = np.array([0.0, 0.0, 1.0])

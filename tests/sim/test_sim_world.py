@@ -1,0 +1,119 @@
+import numpy as np
+import pybullet as p
+import pytest
+
+from tactilekit.errors import InputError
+from tactilekit.kinematics import UR5E_HOME
+from tactilekit.sim import World
+from tactilekit.sim.world import primitive_of
+
+
+@pytest.fixture(scope="module")
+def arm_world(pincer, shapes):
+    w = World(shapes["Box"]([0.04, 0.04, 0.05]), pincer, arm=True)
+    yield w
+    w.close()
+
+
+def test_floating_world_builds_with_object_on_the_table(pincer, shapes):
+    with World(shapes["Sphere"](0.05), pincer, arm=False) as w:
+        assert w.arm is None and w.kin is None
+        np.testing.assert_allclose(w.shape.pose[:3, 3], [0.5, 0.0, 0.05])
+        assert w.object_collision == "sphere"
+        assert abs(w.shape.bounds[0, 2]) < 1e-12  # resting on z = 0
+        assert w.hand_joints == ("finger_a_joint", "finger_b_joint")
+        assert set(w.hand_links) == {"base", "finger_a", "finger_b"}
+        with pytest.raises(InputError):
+            w.is_valid(np.zeros((1, 6)))
+
+
+def test_world_places_the_gripper_root_by_its_urdf_frame(pincer, shapes):
+    # the test gripper's root has an off-centre inertial frame: pybullet's base pose is
+    # the centre of mass, and the world must compensate
+    with World(shapes["Box"]([0.02, 0.02, 0.02]), pincer, arm=False) as w:
+        T = np.eye(4)
+        T[:3, 3] = [0.1, 0.2, 0.3]
+        w.set_hand_base(T)
+        w.set_hand_joints([0.0, 0.0])
+        # finger_a's joint origin is at (-0.012, 0.04, 0.10) in the root
+        pose = w.hand_link_poses([w.hand_links["finger_a"]])[0]
+        np.testing.assert_allclose(pose[:3, 3], [0.088, 0.24, 0.40], atol=1e-6)
+
+
+def test_object_position_and_pose_options(pincer, shapes):
+    with World(
+        shapes["Box"]([0.03, 0.02, 0.01]), pincer, arm=False, object_position=(0.4, 0.1)
+    ) as w:
+        np.testing.assert_allclose(w.shape.pose[:3, 3], [0.4, 0.1, 0.01])
+        assert w.object_collision == "box"
+    T = np.eye(4)
+    T[:3, 3] = [0.6, 0.0, 0.2]
+    with World(shapes["Sphere"](0.03), pincer, arm=False, object_pose=T, table=False) as w:
+        np.testing.assert_allclose(w.shape.pose, T)
+        assert w.table_id == -1
+
+
+def test_unrecognised_shape_gets_a_convex_hull(pincer, shapes):
+    blob = shapes["Blob"](0.05)
+    assert primitive_of(blob.with_pose(np.eye(4))) is None
+    with World(blob, pincer, arm=False) as w:
+        assert w.object_collision == "hull"
+        T = np.eye(4)
+        T[:3, 3] = [0.5, 0.0, 0.25]  # root 0.2 m above the sphere's top at z = 0.1
+        w.set_hand_base(T)
+        d = w.hand_distances(w.object_id, 0.5)
+        # the palm box's lowest point is the root origin: no collision margin padding
+        assert abs(d[-1] - 0.15) < 2e-3
+
+
+def test_several_worlds_coexist(pincer, shapes):
+    a = World(shapes["Sphere"](0.05), pincer, arm=False)
+    b = World(shapes["Sphere"](0.08), pincer, arm=False, object_position=(0.3, 0.2))
+    try:
+        assert a.client != b.client
+        assert p.getNumBodies(physicsClientId=a.client) == p.getNumBodies(physicsClientId=b.client)
+        np.testing.assert_allclose(b.shape.pose[:3, 3], [0.3, 0.2, 0.08])
+    finally:
+        a.close()
+        b.close()
+    a.close()  # idempotent
+
+
+def test_arm_world_mounts_the_gripper_on_tool0(arm_world, pincer):
+    w = arm_world
+    w.set_arm(UR5E_HOME)
+    np.testing.assert_allclose(w.hand_base, w.kin.fk(UR5E_HOME)[0] @ pincer.mount(), atol=1e-5)
+    np.testing.assert_allclose(w.arm_q, UR5E_HOME)
+
+
+def test_is_valid_reports_the_hand_in_the_table(arm_world, pincer):
+    w = arm_world
+    w.set_arm(UR5E_HOME)
+    # palm facing down 2 cm below the table top, beside the object
+    T = np.eye(4)
+    T[:3, :3] = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])
+    T[:3, 3] = [0.35, 0.25, -0.02]
+    q, ok = w.kin.ik(T[None], seed=UR5E_HOME)
+    assert ok[0]
+    T_up = T.copy()
+    T_up[2, 3] = 0.35
+    q_up, ok_up = w.kin.ik(T_up[None], seed=UR5E_HOME)
+    assert ok_up[0]
+    before = w.arm_q.copy()
+    valid = w.is_valid(np.vstack([UR5E_HOME, q[0], q_up[0]]))
+    assert valid.tolist() == [True, False, True]
+    np.testing.assert_allclose(w.arm_q, before)  # state restored
+    w.set_arm(q[0])
+    assert "hand-table" in w.collisions()
+    w.set_arm(before)
+
+
+def test_is_valid_checks_joint_limits_and_self_collision(arm_world):
+    w = arm_world
+    out_of_limits = UR5E_HOME.copy()
+    out_of_limits[2] = 3.5  # elbow beyond pi
+    folded = np.array([0.0, -1.57, 3.1, 0.0, 0.0, 0.0])  # forearm folded onto the upper arm
+    valid = w.is_valid(np.vstack([out_of_limits, folded]))
+    assert not valid.any()
+    with pytest.raises(InputError):
+        w.is_valid(np.zeros((3, 5)))
