@@ -9,7 +9,7 @@ import warnings
 import typer
 
 from .. import __version__
-from . import complete_cmd, objects_cmd, plugins_cmd, record_cmd, touch_cmd
+from . import complete_cmd, generate_cmd, objects_cmd, plugins_cmd, record_cmd, touch_cmd
 from .common import EXIT_FAILED, handle_errors
 
 
@@ -41,6 +41,7 @@ def build_app() -> typer.Typer:
     app.add_typer(objects_cmd.app, name="objects")
     app.add_typer(record_cmd.app, name="record")
     app.command("touch")(handle_errors(touch_cmd.touch))
+    app.command("generate")(handle_errors(generate_cmd.generate))
     app.command("complete")(handle_errors(complete_cmd.complete))
     app.command("eval-completion")(handle_errors(complete_cmd.eval_completion))
     _add_plugin_commands(app)

@@ -6,12 +6,12 @@ answers in two tiers:
 
 1. A dense grid of signed distances around the mesh (spacing ``h`` = largest extent /
    ``resolution``, 96 by default), read by trilinear interpolation. Nodes in a band
-   around the surface (found by voxelising dense surface samples and dilating four
+   around the surface (found by voxelising dense surface samples and dilating five
    cells) hold exact distances. The other nodes come from a closest-point transform:
    each starts from the closest surface point of its nearest band node (a Euclidean
    distance transform finds the node) and sweeps adopt a neighbour's closest point when
    it is nearer.
-2. Points whose interpolated distance is within ``2 h`` of the surface are answered
+2. Points whose interpolated distance is within ``3 h`` of the surface are answered
    exactly: the candidate triangles are the closest triangles of the cell's eight
    corners, then a descent to edge neighbours; point-triangle distances are in closed
    form (Ericson, *Real-Time Collision Detection*, 5.1.5). Contacts, which all happen
@@ -27,10 +27,10 @@ consistently wound mesh that is the inside/outside sign (Baerentzen and Aanaes, 
 distance computation using the angle weighted pseudonormal", 2005). Off the band the
 sign is constant on each connected region of far nodes.
 
-Measured accuracy (``docs/geometry.md``): exact to rounding within ``2 h`` of the
-surface; beyond, interpolation across the creases of the distance field (medial axis,
-around box edges) leaves errors up to about ``0.3 h`` (0.45 mm for a 150 mm box), mean
-0.01 mm.
+Measured accuracy (``docs/geometry.md``): exact to rounding within ``3 h`` of the
+surface (3-4.7 mm for 100-150 mm objects); beyond, interpolation across the creases of
+the distance field (medial axis, inside box edges) leaves errors up to about ``0.3 h``
+(0.43 mm seen, 130 mm torus), mean 0.01-0.02 mm. ``exact=True`` removes those.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from scipy.spatial import cKDTree
 FACE, VERT_A, VERT_B, VERT_C, EDGE_AB, EDGE_BC, EDGE_CA = range(7)
 
 _DESCENT_ROUNDS = 12
+_SWEEPS = 2
 _CHUNK = 200_000  # point-triangle pairs per vectorised block (keeps temporaries ~50 MB)
 
 
@@ -232,8 +233,8 @@ class MeshSDF:
         # |d| below this (read from the grid) takes the exact route; the band of exact
         # nodes is dilated far enough that such a point's cell has all corners in it, so
         # the interpolated value that decides it is itself exact-based
-        self.refine_band = 2 * h
-        self._dilate = 4
+        self.refine_band = 3 * h
+        self._dilate = 5
 
         self._build_samples(h)
         self._build_grid()
@@ -279,7 +280,7 @@ class MeshSDF:
             band, structure=np.ones((3, 3, 3), bool), iterations=self._dilate
         )
         idx = np.flatnonzero(band)
-        d, cp_band, face, _ = self.exact(self._node_points(idx), k=6)
+        d, cp_band, face, _ = self.exact(self._node_points(idx), k=4, far=True)
 
         values = np.empty(band.size)
         faces = np.full(band.size, -1, dtype=np.int32)
@@ -322,7 +323,7 @@ class MeshSDF:
         axes = [np.arange(n) * self.spacing + o for n, o in zip(shape, self.origin, strict=True)]
         X = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
         best = np.einsum("...i,...i->...", X - cp, X - cp)
-        for _ in range(2):
+        for _ in range(_SWEEPS):
             for axis in range(3):
                 for step in (1, -1):
                     # node i adopts node i-step's closest point where that is nearer

@@ -78,6 +78,8 @@ def translation(offset: ArrayLike) -> NDArray:
     return T
 
 
-def transform_points(pose: NDArray, points: NDArray) -> NDArray:
+def transform_points(pose: NDArray, points: ArrayLike) -> NDArray:
     """Apply ``pose : (4, 4)`` to ``points : (..., 3) float64``; returns the same shape."""
-    return points @ pose[:3, :3].T + pose[:3, 3]
+    p = np.asarray(points, dtype=np.float64)
+    # einsum rather than @, which a multithreaded BLAS makes slow for skinny products
+    return np.einsum("...j,kj->...k", p, pose[:3, :3]) + pose[:3, 3]

@@ -137,20 +137,22 @@ class Shape(ABC):
         """A copy moved by ``transform : (4, 4)`` applied in the world (``T @ pose``)."""
         return self.with_pose(check_pose(transform, "transform") @ self._pose)
 
+    # einsum, not @: a multithreaded BLAS makes (n, 3) @ (3, 3) up to 30x slower on a
+    # busy 2-core machine (see docs/geometry.md)
     def _to_local(self, points: NDArray) -> NDArray:
         if self._identity:
             return points
-        return (points - self._pos) @ self._rot
+        return np.einsum("ij,jk->ik", points, self._rot) - self._pos @ self._rot
 
     def _to_world(self, points: NDArray) -> NDArray:
         if self._identity:
             return points
-        return points @ self._rot.T + self._pos
+        return np.einsum("ij,kj->ik", points, self._rot) + self._pos
 
     def _dir_to_world(self, vectors: NDArray) -> NDArray:
         if self._identity:
             return vectors
-        return vectors @ self._rot.T
+        return np.einsum("ij,kj->ik", vectors, self._rot)
 
     # -- queries ------------------------------------------------------------------------
     def sdf(self, points: ArrayLike) -> NDArray:
@@ -615,7 +617,7 @@ class MeshShape(Shape):
       SDF grid cells along the largest extent.
     exact : bool
       Answer every query inside the grid exactly (about 5x slower off the surface)
-      instead of interpolating farther than two cells from the surface.
+      instead of interpolating farther than three cells from the surface.
     """
 
     category = "mesh"
@@ -686,10 +688,10 @@ class MeshShape(Shape):
         return self.mesh.extents / 2
 
     def _world_half_extents(self, rot):
-        v = self.mesh.vertices @ rot.T
+        v = np.einsum("ij,kj->ik", self.mesh.vertices, rot)
         return (v.max(axis=0) - v.min(axis=0)) / 2
 
     @property
     def bounds(self) -> NDArray:
-        v = self.mesh.vertices @ self._rot.T + self._pos
+        v = self._to_world(self.mesh.vertices)
         return np.stack([v.min(axis=0), v.max(axis=0)])

@@ -114,7 +114,7 @@ class SimRobot(Robot):
         saturation_depth: float = SATURATION_DEPTH,
         linear_step: float = 1e-3,
         angular_step: float = 0.01,
-        finger_step: float = 0.02,
+        finger_step: float = 0.05,
         linear_speed: float = LINEAR_SPEED,
         angular_speed: float = ANGULAR_SPEED,
         finger_speed: float = FINGER_SPEED,

@@ -91,10 +91,18 @@ def random_direction(rng: np.random.Generator, min_elevation: float = np.deg2rad
 
 
 def random_start_pose(
-    shape: Any, rng: np.random.Generator, standoff: float = DEFAULT_STANDOFF
+    shape: Any,
+    rng: np.random.Generator,
+    standoff: float = DEFAULT_STANDOFF,
+    min_elevation: float = np.deg2rad(10.0),
 ) -> np.ndarray:
-    """The dataset heuristic's step 1: a random pose at a preset distance, facing the object."""
-    return facing_pose(shape, random_direction(rng), standoff, rng.uniform(-np.pi, np.pi))
+    """The dataset heuristic's step 1: a random pose at a preset distance, facing the object.
+
+    ``min_elevation`` (rad) bounds the direction from below: -pi/2 allows any direction
+    (an object in free space), the default keeps above a table.
+    """
+    d = random_direction(rng, min_elevation)
+    return facing_pose(shape, d, standoff, rng.uniform(-np.pi, np.pi))
 
 
 #: Default approach of ``tactilekit touch``: from above, fingers pointing away from the
