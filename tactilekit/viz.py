@@ -28,7 +28,7 @@ __all__ = ["render_clouds", "render_shape"]
 
 _MAX_FACES = 20_000  # beyond this, Poly3DCollection gets slow: draw surface samples instead
 _MESH_COLOR = np.array([0.55, 0.65, 0.80])
-_LIGHT = np.array([0.4, -0.5, 0.77])
+_MESH_ALPHA = 0.85  # nearly opaque: shading reads better, clouds are drawn on top anyway
 
 
 def render_shape(
@@ -139,11 +139,15 @@ def render_clouds(
         if len(faces) <= _MAX_FACES:
             tri = verts[faces]
             normal = np.asarray(tm.face_normals)
-            light = _LIGHT / np.linalg.norm(_LIGHT)
-            # two-sided Lambert plus ambient: readable without a real renderer
-            shade = 0.35 + 0.65 * np.abs(normal @ light)
+            # a headlight raised a little: faces towards the camera are lit, silhouettes
+            # and the underside darken
+            e, a = np.deg2rad(elev), np.deg2rad(azim)
+            view = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+            light = view + np.array([0.0, 0.0, 0.35])
+            light /= np.linalg.norm(light)
+            shade = 0.3 + 0.7 * np.clip(normal @ light, 0.0, 1.0)
             colors = np.clip(_MESH_COLOR[None] * shade[:, None], 0, 1)
-            rgba = np.concatenate([colors, np.full((len(colors), 1), 0.55)], axis=1)
+            rgba = np.concatenate([colors, np.full((len(colors), 1), _MESH_ALPHA)], axis=1)
             ax.add_collection3d(
                 Poly3DCollection(tri, facecolors=rgba, edgecolors="none", linewidths=0, zorder=1)
             )

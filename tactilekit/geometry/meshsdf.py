@@ -30,7 +30,8 @@ sign is constant on each connected region of far nodes.
 Measured accuracy (``docs/geometry.md``): exact to rounding within ``3 h`` of the
 surface (3-4.7 mm for 100-150 mm objects); beyond, interpolation across the creases of
 the distance field (medial axis, inside box edges) leaves errors up to about ``0.3 h``
-(0.43 mm seen, 130 mm torus), mean 0.01-0.02 mm. ``exact=True`` removes those.
+(0.43 mm seen, 130 mm torus), mean 0.01-0.02 mm. ``exact=True`` removes those; the
+descent can then still settle in a near-tie far from a non-convex mesh (0.12 mm seen).
 """
 
 from __future__ import annotations

@@ -87,7 +87,7 @@ def chamfer_distance(
 
 
 def normalized_chamfer(pred: ArrayLike, gt: ArrayLike, by: Normalization | None = None) -> float:
-    """Chamfer distance divided by a normalisation scale (unitless).
+    """Chamfer distance divided by the object's size (unitless).
 
     Parameters
     ----------
@@ -95,16 +95,22 @@ def normalized_chamfer(pred: ArrayLike, gt: ArrayLike, by: Normalization | None 
     gt : (m, 3) float64
       Metres.
     by : Normalization or None
-      Whose scale to divide by; default the ground truth's own (eq. 2, lambda = 1).
-      Beware that a complete sphere's own scale is close to zero (all its points are
-      equidistant from the centroid); pass the input cloud's normalisation to measure
-      in the model's frame instead.
+      Divide by this normalisation's scale instead (e.g. the input cloud's eq. 2 scale,
+      to measure in the completion model's frame). By default the divisor is the
+      diagonal of the ground truth's bounding box: stable for every shape, where the
+      ground truth's own eq. 2 scale is close to zero for a complete sphere.
 
     Returns
     -------
     distance : float
     """
-    return chamfer_distance(pred, gt, normalize_by=by if by is not None else gt)
+    if by is not None:
+        return chamfer_distance(pred, gt, normalize_by=by)
+    g = as_cloud(gt, "gt")
+    size = float(np.linalg.norm(g.max(axis=0) - g.min(axis=0)))
+    if size <= 0:
+        raise InputError("the ground truth has zero size")
+    return chamfer_distance(pred, g) / size
 
 
 def fscore(pred: ArrayLike, gt: ArrayLike, threshold: float) -> tuple[float, float, float]:

@@ -38,7 +38,7 @@ def test_pseudonormals_and_neighbours_of_a_box():
 
 
 def test_matches_brute_force_everywhere(lumpy, lumpy_mesh, mesh_distance):
-    """Exact within 2 cells of the surface; small errors beyond; signs right."""
+    """Exact within 3 cells of the surface; small errors beyond; signs right."""
     rng = np.random.default_rng(5)
     lo, hi = lumpy_mesh.bounds
     box = rng.uniform(lo - 0.015, hi + 0.015, (600, 3))
@@ -49,7 +49,7 @@ def test_matches_brute_force_everywhere(lumpy, lumpy_mesh, mesh_distance):
     d = lumpy.sdf(q)
     err = np.abs(d - ref)
     h = lumpy._lazy.sdf.spacing
-    close = np.abs(ref) < 2 * h - 1e-4
+    close = np.abs(ref) < 3 * h - 1e-4
     assert err[close].max() < 1e-9
     assert err.max() < 0.3e-3 and err.mean() < 0.03e-3
     assert (np.sign(d) == np.sign(ref))[np.abs(ref) > 1e-6].all()
@@ -89,6 +89,9 @@ def test_box_mesh_against_analytic_box():
     p, _ = box.sample_surface(2000, rng)
     assert np.abs(shape.sdf(p)).max() < 1e-12
     np.testing.assert_allclose(shape.normals_at(p), box.normals_at(p), atol=1e-9)
+    # exact mode: no interpolation error anywhere, inside the grid or beyond it
+    exact = MeshShape(box.to_mesh(), resolution=48, exact=True)
+    np.testing.assert_allclose(exact.sdf(q), box.sdf(q), atol=1e-12)
 
 
 def test_pose_and_recentring(lumpy_mesh):

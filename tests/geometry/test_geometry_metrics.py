@@ -41,7 +41,9 @@ def test_chamfer_normalised(cloud):
     shifted = cloud + np.array([0.001, 0, 0])
     cd = chamfer_distance(cloud, shifted)
     norm = fit_normalization(cloud)
-    assert normalized_chamfer(shifted, cloud) == pytest.approx(cd / norm.scale)
+    assert normalized_chamfer(shifted, cloud, by=norm) == pytest.approx(cd / norm.scale)
+    diag = np.linalg.norm(cloud.max(axis=0) - cloud.min(axis=0))
+    assert normalized_chamfer(shifted, cloud) == pytest.approx(cd / diag)
     assert chamfer_distance(shifted, cloud, normalize_by=norm) == pytest.approx(cd / norm.scale)
     assert chamfer_distance(shifted, cloud, normalize_by=cloud) == pytest.approx(cd / norm.scale)
 
