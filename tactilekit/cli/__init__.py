@@ -9,7 +9,15 @@ import warnings
 import typer
 
 from .. import __version__
-from . import complete_cmd, generate_cmd, objects_cmd, plugins_cmd, record_cmd, touch_cmd
+from . import (
+    complete_cmd,
+    explore_cmd,
+    generate_cmd,
+    objects_cmd,
+    plugins_cmd,
+    record_cmd,
+    touch_cmd,
+)
 from .common import EXIT_FAILED, handle_errors
 
 
@@ -40,6 +48,7 @@ def build_app() -> typer.Typer:
     app.add_typer(plugins_cmd.app, name="plugins")
     app.add_typer(objects_cmd.app, name="objects")
     app.add_typer(record_cmd.app, name="record")
+    app.command("explore")(handle_errors(explore_cmd.explore))
     app.command("touch")(handle_errors(touch_cmd.touch))
     app.command("generate")(handle_errors(generate_cmd.generate))
     app.command("complete")(handle_errors(complete_cmd.complete))

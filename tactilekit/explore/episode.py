@@ -1,0 +1,435 @@
+"""One exploration episode: touch, complete, choose the next touch, until converged.
+
+The paper's loop (section IV-A) with OMPL in place of cuRobo:
+
+0. first contact: from a start pose facing the object, a linear approach along the
+   palm normal, aimed at the object's centre, then the contact mode;
+1. complete the accumulated cloud into a belief;
+2. stop when the Chamfer distance between K consecutive beliefs stays under a threshold
+   (or after ``max_interactions``);
+3. candidates: importance-sampled under-explored predicted points, palm aligned with the
+   predicted normal, random yaw (:mod:`tactilekit.explore.candidates`);
+4. feasibility: batched IK within the joint limits, a collision-free start pose, then
+   motion planning;
+5. score = IG - C_motion; planning runs in descending order of an upper bound on the
+   score (IG minus the straight-line joint distance, a lower bound of any path's cost)
+   and stops as soon as no remaining candidate can beat the best planned one;
+6. execute the best plan and touch with the contact mode.
+
+Beyond the paper: ``policy="spread"`` scores candidates by the spread of several
+diffusion samples (uncertainty of the model itself) instead of the coverage distance,
+and ``mode="adaptive"`` chooses the contact mode per interaction from the predicted
+local curvature at the target.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..interfaces import Completer, ContactMode, Gripper, Planner, PlanningProblem
+from ..types import Belief, TactileCloud, Trajectory
+from .candidates import CandidateConfig, Candidates, information_gain, sample_candidates
+from .convergence import Convergence
+
+#: Per-joint weights of C_motion: the base and shoulder move the most mass.
+DEFAULT_JOINT_WEIGHTS = (1.0, 1.0, 1.0, 0.5, 0.5, 0.5)
+ADAPTIVE = "adaptive"
+
+
+@dataclass
+class ExploreConfig:
+    """Everything an episode needs besides the plugins (SI units)."""
+
+    max_interactions: int = 20
+    n_points: int = 2048
+    n_samples: int = 1
+    policy: str = "coverage"  # or "spread"
+    candidates: CandidateConfig = field(default_factory=CandidateConfig)
+    joint_weights: tuple[float, ...] = DEFAULT_JOINT_WEIGHTS
+    convergence_threshold: float = 0.003
+    convergence_k: int = 3
+    planner_time: float = 1.0
+    max_plans: int = 12
+    arm: bool = True
+    retreat: float = 0.05
+    start_direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    start_yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.policy not in ("coverage", "spread"):
+            raise InputError(f"policy must be 'coverage' or 'spread', got {self.policy!r}")
+        if self.max_interactions < 1:
+            raise InputError("max_interactions must be at least 1")
+        if self.policy == "spread" and self.n_samples < 2:
+            self.n_samples = 4
+
+
+@dataclass
+class Decision:
+    """What one decision step chose, and what it cost."""
+
+    pose: np.ndarray | None
+    trajectory: Trajectory | None
+    score: float
+    ig: float
+    motion_cost: float
+    candidates: int
+    ik_ok: int
+    planned: int
+    times: dict[str, float]
+    reason: str = "ok"
+
+
+@dataclass
+class EpisodeResult:
+    """Per-interaction metrics, the final belief and why the episode stopped."""
+
+    interactions: list[dict[str, Any]]
+    belief: Belief | None
+    cloud: TactileCloud
+    stop_reason: str
+    converged: bool
+    wall_time: float
+    config: dict[str, Any]
+
+    @property
+    def n_interactions(self) -> int:
+        return len(self.interactions)
+
+    def summary(self) -> dict[str, Any]:
+        last = self.interactions[-1] if self.interactions else {}
+        vols = [i["contact_volume_mm3"] for i in self.interactions]
+        return {
+            "interactions": self.n_interactions,
+            "converged": self.converged,
+            "stop_reason": self.stop_reason,
+            "final_chamfer_mm": last.get("chamfer_mm"),
+            "final_fscore": last.get("fscore"),
+            "contact_volume_per_interaction_mm3": float(np.mean(vols)) if vols else 0.0,
+            "wall_time_s": self.wall_time,
+        }
+
+
+def local_mode(belief: Belief, target: np.ndarray, radius: float = 0.025) -> str:
+    """The adaptive policy: roll on curved patches, graze flat ones.
+
+    The paper found palm-rolling strongest on curved surfaces and weak on flat ones
+    (the palm is small and concave), where finger-grazing did best. The local
+    curvature proxy is the smallest PCA eigenvalue share of the predicted points
+    within ``radius`` of the target.
+    """
+    d = np.linalg.norm(belief.points - target, axis=1)
+    nb = belief.points[d < radius]
+    if len(nb) < 8:
+        return "finger-grazing"
+    ev = np.linalg.eigvalsh(np.cov((nb - nb.mean(axis=0)).T))
+    flatness = ev[0] / max(ev.sum(), 1e-18)
+    return "palm-rolling" if flatness > 0.01 else "finger-grazing"
+
+
+def _spread_gain(belief: Belief, cand: Candidates, sigma: float) -> np.ndarray:
+    """IG from the diffusion samples' disagreement near each candidate's target."""
+    from scipy.spatial import cKDTree
+
+    samples = belief.samples
+    ref = samples[0]
+    spread = np.zeros(len(ref))
+    for s in samples[1:]:
+        d, _ = cKDTree(s).query(ref)
+        spread += d**2
+    spread = np.sqrt(spread / max(len(samples) - 1, 1))
+    _, idx = cKDTree(ref).query(cand.targets)
+    return information_gain(spread[idx], sigma)
+
+
+class Explorer:
+    """Runs the loop on a :class:`~tactilekit.sim.SimRobot` (or any Robot with an arm)."""
+
+    def __init__(
+        self,
+        robot: Any,
+        completer: Completer,
+        planner: Planner,
+        modes: dict[str, ContactMode],
+        mode: str,
+        config: ExploreConfig,
+        rng: np.random.Generator,
+        ground_truth: np.ndarray | None = None,
+        recorder: Any = None,
+        on_interaction: Callable[[dict[str, Any]], None] | None = None,
+    ):
+        self.robot = robot
+        self.completer = completer
+        self.planner = planner
+        self.modes = modes
+        self.mode = mode
+        self.cfg = config
+        self.rng = rng
+        self.gt = ground_truth
+        self.rec = recorder
+        self.on_interaction = on_interaction
+        self.weights = np.asarray(config.joint_weights, float)
+        self.clock = 0.0
+
+    # -- the decision step -------------------------------------------------------------
+    def decide(self, belief: Belief, cloud: TactileCloud) -> tuple[Decision, Candidates]:
+        cfg = self.cfg
+        times: dict[str, float] = {}
+        t = time.perf_counter()
+        cand = sample_candidates(belief, cloud.points, self.rng, cfg.candidates)
+        if cfg.policy == "spread" and belief.samples is not None and len(cand):
+            cand.ig = _spread_gain(belief, cand, cfg.candidates.sigma)
+        times["candidates"] = time.perf_counter() - t
+        if not len(cand):
+            return Decision(None, None, 0.0, 0.0, 0.0, 0, 0, 0, times, "covered"), cand
+        world = self.robot.world
+        if world.arm is None:
+            best = int(np.argmax(cand.ig))
+            d = Decision(
+                cand.poses[best],
+                None,
+                float(cand.ig[best]),
+                float(cand.ig[best]),
+                0.0,
+                len(cand),
+                len(cand),
+                0,
+                times,
+            )
+            return d, cand
+
+        t = time.perf_counter()
+        q0 = world.arm_q.copy()
+        q, ok = world.kin.ik(cand.poses, seed=q0)
+        times["ik"] = time.perf_counter() - t
+        t = time.perf_counter()
+        idx = np.flatnonzero(ok)
+        if len(idx):
+            idx = idx[self.robot.is_valid(q[idx])]
+        times["validity"] = time.perf_counter() - t
+        n_ik = int(ok.sum())
+        if not len(idx):
+            return Decision(
+                None, None, 0.0, 0.0, 0.0, len(cand), n_ik, 0, times, "no-feasible-candidate"
+            ), cand
+        bound = cand.ig[idx] - np.abs(q[idx] - q0) @ self.weights
+        order = idx[np.argsort(-bound)]
+        bound_sorted = np.sort(bound)[::-1]
+        t = time.perf_counter()
+        best: tuple[float, int, Trajectory, float] | None = None
+        planned = 0
+        seen_goals: list[np.ndarray] = []
+        for k, i in enumerate(order):
+            if best is not None and bound_sorted[k] <= best[0]:
+                break  # no remaining candidate can beat the best planned one
+            if planned >= cfg.max_plans:
+                break
+            if any(np.abs(q[i] - g).max() < 1e-3 for g in seen_goals):
+                continue
+            seen_goals.append(q[i])
+            if not self._approach_clear(cand.poses[i], q[i]):
+                continue
+            problem = PlanningProblem(
+                joint_names=world.arm.joint_names,
+                lower=world.kin.lower,
+                upper=world.kin.upper,
+                start=q0,
+                goal=q[i],
+                is_valid=self.robot.is_valid,
+                time_limit=cfg.planner_time,
+            )
+            res = self.planner.plan(problem)
+            planned += 1
+            if not res.ok:
+                continue
+            cost = res.trajectory.motion_cost(self.weights)
+            score = float(cand.ig[i] - cost)
+            if best is None or score > best[0]:
+                best = (score, int(i), res.trajectory, cost)
+        times["planning"] = time.perf_counter() - t
+        if best is None:
+            return Decision(
+                None, None, 0.0, 0.0, 0.0, len(cand), n_ik, planned, times, "planning-failed"
+            ), cand
+        score, i, traj, cost = best
+        return Decision(
+            cand.poses[i], traj, score, float(cand.ig[i]), cost, len(cand), n_ik, planned, times
+        ), cand
+
+    def _approach_clear(self, pose: np.ndarray, q_start: np.ndarray) -> bool:
+        """Whether the arm can reach the predicted surface from ``pose`` without hitting
+        the table or the object's support (the object itself may be touched)."""
+        world = self.robot.world
+        end = pose.copy()
+        end[:3, 3] += self.cfg.candidates.standoff * pose[:3, 2]
+        q_end, ok = world.kin.ik(end[None], seed=q_start)
+        return bool(ok[0] and world.is_valid(q_end, hand_object=False)[0])
+
+    # -- the loop ---------------------------------------------------------------------
+    def _touch(self, index: int, mode_name: str) -> tuple[TactileCloud, dict[str, Any]]:
+        mode = self.modes[mode_name]
+        inter = mode.run(self.robot, index, self.rng)
+        frame = inter.frame
+        frame.time = frame.time - (frame.time.min() if len(frame) else 0.0) + self.clock
+        if inter.trajectory is not None and self.rec is not None:
+            for tt, qq in zip(inter.trajectory.times, inter.trajectory.positions, strict=True):
+                self.rec.joints(self.clock + float(tt), inter.trajectory.joint_names, qq)
+        self.clock += max(inter.duration, 1e-3)
+        return frame, {
+            "mode": mode.name,
+            "contact": inter.contact,
+            "status": inter.info.get("status", inter.info.get("approach_status")),
+            "duration_s": inter.duration,
+        }
+
+    def _retreat(self) -> None:
+        """Back off along the palm normal so planning starts out of contact."""
+        n = self.robot.palm_pose()[:3, 2]
+        self.robot.move_keeping_contact(-self.cfg.retreat * n, keep_palm_contact=False)
+        self.robot.take_readings()
+        traj = self.robot.take_trajectory()
+        self.clock += traj.duration
+
+    def run(self, start_pose: np.ndarray) -> EpisodeResult:
+        from ..geometry.metrics import chamfer_distance, contact_volume, fscore
+
+        cfg = self.cfg
+        t_start = time.perf_counter()
+        conv = Convergence(cfg.convergence_threshold, cfg.convergence_k)
+        self.robot.reset_palm_pose(start_pose)
+        first_mode = "finger-grazing" if self.mode == ADAPTIVE else self.mode
+        cloud = TactileCloud()
+        rows: list[dict[str, Any]] = []
+        belief: Belief | None = None
+        stop, next_mode = "max-interactions", first_mode
+        pose = start_pose
+        decision: Decision | None = None
+        for index in range(cfg.max_interactions):
+            t0 = time.perf_counter()
+            frame, info = self._touch(index, next_mode)
+            cloud = cloud.concat(frame)
+            row: dict[str, Any] = {
+                "interaction": index,
+                **info,
+                "contacts": len(frame),
+                "contact_volume_mm3": contact_volume(frame.points) * 1e9 if len(frame) else 0.0,
+                "total_contacts": len(cloud),
+            }
+            if decision is not None:
+                row.update(
+                    {
+                        "score": decision.score,
+                        "ig": decision.ig,
+                        "motion_cost": decision.motion_cost,
+                        "candidates": decision.candidates,
+                        "ik_ok": decision.ik_ok,
+                        "planned": decision.planned,
+                        **{f"time_{k}_s": v for k, v in decision.times.items()},
+                    }
+                )
+            if not len(cloud):
+                row["wall_time_s"] = time.perf_counter() - t0
+                rows.append(row)
+                self._emit(row, pose, frame, None, cloud, None)
+                stop = "no-contact"
+                break
+            t = time.perf_counter()
+            belief = self.completer.complete(cloud, cfg.n_points, cfg.n_samples, self.rng)
+            row["time_completion_s"] = time.perf_counter() - t
+            if self.gt is not None:
+                row["chamfer_mm"] = 1000.0 * chamfer_distance(belief.points, self.gt)
+                row["fscore"] = fscore(belief.points, self.gt, 0.005)[0]
+            converged = conv.update(belief.points)
+            row["belief_change_mm"] = 1000.0 * conv.history[-1] if conv.history else None
+            if converged:
+                row["wall_time_s"] = time.perf_counter() - t0
+                rows.append(row)
+                self._emit(row, pose, frame, belief, cloud, None)
+                stop = "converged"
+                break
+            if index == cfg.max_interactions - 1:
+                row["wall_time_s"] = time.perf_counter() - t0
+                rows.append(row)
+                self._emit(row, pose, frame, belief, cloud, None)
+                break
+            if self.robot.world.arm is not None:
+                self._retreat()
+            decision, cand = self.decide(belief, cloud)
+            row["decision_s"] = sum(decision.times.values())
+            row["wall_time_s"] = time.perf_counter() - t0
+            rows.append(row)
+            self._emit(row, pose, frame, belief, cloud, cand)
+            if decision.pose is None:
+                stop = decision.reason
+                break
+            pose = decision.pose
+            if decision.trajectory is not None:
+                self.robot.execute(decision.trajectory)
+                self.robot.take_readings()
+                self.robot.take_trajectory()
+                self.clock += decision.trajectory.duration
+            else:
+                self.robot.reset_palm_pose(pose)
+            if self.mode == ADAPTIVE:
+                target = pose[:3, 3] + cfg.candidates.standoff * pose[:3, 2]
+                next_mode = local_mode(belief, target)
+        return EpisodeResult(
+            rows,
+            belief,
+            cloud,
+            stop,
+            stop == "converged",
+            time.perf_counter() - t_start,
+            _config_dict(cfg),
+        )
+
+    def _emit(self, row, pose, frame, belief, cloud, cand) -> None:
+        if self.rec is not None:
+            t = self.clock
+            self.rec.transform(t, pose, "palm_start")
+            if len(frame):
+                self.rec.contacts(t, frame)
+            self.rec.contacts(t, cloud, topic="/cloud")
+            if belief is not None:
+                self.rec.points(t, belief.points, "/belief")
+            if cand is not None and len(cand):
+                self.rec.points(t, cand.targets, "/candidates", ig=cand.ig)
+            self.rec.metrics(
+                t, row["interaction"], **{k: v for k, v in row.items() if k != "interaction"}
+            )
+            self.rec.flush()
+        if self.on_interaction is not None:
+            self.on_interaction(row)
+
+
+def _config_dict(cfg: ExploreConfig) -> dict[str, Any]:
+    d = asdict(cfg)
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+def start_pose_for_trial(shape: Any, trial: int, standoff: float = 0.04) -> np.ndarray:
+    """The benchmark's five initial robot poses: one from above, four from the sides.
+
+    Trial 0 comes from straight above; trials 1-4 from 45 deg elevation at azimuths
+    180, 90, -90 and 135 deg (the robot stands at the origin, the object at +x).
+    """
+    from ..sim.scene import facing_pose
+
+    dirs = [(0.0, 0.0, 1.0)]
+    for az in (180.0, 90.0, -90.0, 135.0):
+        a = np.deg2rad(az)
+        dirs.append((np.cos(a) * 0.7071, np.sin(a) * 0.7071, 0.7071))
+    d = np.array(dirs[trial % len(dirs)])
+    return facing_pose(shape, d, standoff, yaw=np.pi / 2 if trial else 0.0)
+
+
+def check_gripper_modes(gripper: Gripper, mode: str, modes: dict[str, ContactMode]) -> None:
+    names = ["finger-grazing", "palm-rolling"] if mode == ADAPTIVE else [mode]
+    for n in names:
+        modes[n].check(gripper)

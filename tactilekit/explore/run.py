@@ -1,0 +1,147 @@
+"""A whole episode from names: what ``tactilekit explore`` and the benchmark call."""
+
+from __future__ import annotations
+
+import json
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from .episode import ADAPTIVE, EpisodeResult, ExploreConfig, Explorer, check_gripper_modes
+from .episode import start_pose_for_trial as _start_pose
+
+SUMMARY_SCHEMA_VERSION = 1
+
+
+@dataclass
+class EpisodeSpec:
+    """Names and numbers that define an episode; with the seed, it is reproducible."""
+
+    object: str = "ball-small"
+    gripper: str = "inspire"
+    mode: str = "palm-rolling"
+    completer: str = "spvd"
+    planner: str = "ompl"
+    trial: int = 0
+    seed: int = 0
+    units: str = "m"
+
+
+def versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {"tactilekit": __version__, "python": platform.python_version()}
+    for dist in ("torch", "pybullet", "ompl", "pytorch-kinematics", "numpy", "trimesh"):
+        try:
+            out[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def run_episode(
+    spec: EpisodeSpec,
+    config: ExploreConfig,
+    out: Path | None = None,
+    on_interaction: Any = None,
+    completer: Any = None,
+) -> tuple[EpisodeResult, dict[str, Any]]:
+    """Build everything from ``spec``, run, and (with ``out``) write the episode files."""
+    from ..geometry.catalogue import load_object
+    from ..plugins import get_registry
+    from ..sim.scene import make_robot
+
+    reg = get_registry()
+    shape = load_object(spec.object, units=spec.units)
+    gripper = reg.create("gripper", spec.gripper)
+    mode = spec.mode if spec.mode == ADAPTIVE else reg.get("contact_mode", spec.mode).name
+    names = ["finger-grazing", "palm-rolling"] if mode == ADAPTIVE else [mode]
+    modes = {n: reg.create("contact_mode", n) for n in names}
+    check_gripper_modes(gripper, mode, modes)
+    planner = reg.create("planner", spec.planner)
+    completer = completer or reg.create("completer", spec.completer)
+    rng = np.random.default_rng(spec.seed)
+    robot = make_robot(shape, gripper, arm=config.arm)
+    recorder = None
+    try:
+        placed = robot.world.shape
+        gt = placed.sample_surface(config.n_points, np.random.default_rng(10_000 + spec.seed))[0]
+        if out is not None:
+            from ..record import Recorder
+
+            out.mkdir(parents=True, exist_ok=True)
+            recorder = Recorder(out / "episode.mcap", {**spec.__dict__, **versions()})
+            recorder.points(0.0, gt, "/ground_truth")
+        explorer = Explorer(
+            robot, completer, planner, modes, mode, config, rng, gt, recorder, on_interaction
+        )
+        result = explorer.run(_start_pose(placed, spec.trial))
+    finally:
+        if recorder is not None:
+            recorder.close()
+        robot.world.close()
+    summary = {
+        "schema_version": SUMMARY_SCHEMA_VERSION,
+        "spec": dict(spec.__dict__),
+        "config": result.config,
+        "versions": versions(),
+        **result.summary(),
+        "per_interaction": result.interactions,
+    }
+    if out is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_jsonable))
+        _picture(result, gt, placed, out / "episode.png", spec)
+    return result, summary
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def _picture(result: EpisodeResult, gt: np.ndarray, shape: Any, path: Path, spec) -> None:
+    """Chamfer progression beside the final belief against the ground truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 4.5))
+    ax = fig.add_subplot(1, 2, 1)
+    ch = [r.get("chamfer_mm") for r in result.interactions]
+    ax.plot(
+        [r["interaction"] for r in result.interactions],
+        [c if c is not None else np.nan for c in ch],
+        "o-",
+    )
+    ax.set_xlabel("interaction")
+    ax.set_ylabel("Chamfer distance to ground truth (mm)")
+    ax.set_title(f"{spec.object}, {spec.mode}: {result.stop_reason}")
+    ax.grid(alpha=0.3)
+    ax3 = fig.add_subplot(1, 2, 2, projection="3d")
+    g = gt * 1000
+    ax3.scatter(*g.T, s=1, c="0.7", label="ground truth")
+    if result.belief is not None:
+        b = result.belief.points * 1000
+        ax3.scatter(*b.T, s=1, c="tab:red", label="belief")
+    if len(result.cloud):
+        c = result.cloud.points * 1000
+        ax3.scatter(*c.T, s=2, c="k", label="contacts")
+    lo, hi = g.min(0), g.max(0)
+    mid, half = (lo + hi) / 2, (hi - lo).max() / 2 * 1.2
+    for setter, m in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), mid, strict=True):
+        setter(m - half, m + half)
+    ax3.set_xlabel("x (mm)")
+    ax3.set_ylabel("y (mm)")
+    ax3.set_zlabel("z (mm)")
+    ax3.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

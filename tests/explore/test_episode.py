@@ -1,0 +1,110 @@
+"""Exploration episodes end to end on the simulator, with a fast completer."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from tactilekit.cli import build_app
+from tactilekit.explore.episode import ExploreConfig, local_mode
+from tactilekit.explore.run import EpisodeSpec, run_episode
+from tactilekit.record import read_recording
+from tactilekit.types import Belief
+
+FAST = dict(n_points=256, planner_time=0.5, max_plans=4)
+
+
+def test_floating_episode_gathers_and_improves(tmp_path):
+    rows = []
+    res, _ = run_episode(
+        EpisodeSpec(object="box-small", mode="grazing", completer="superquadric", seed=1),
+        ExploreConfig(max_interactions=4, arm=False, **FAST),
+        out=tmp_path,
+        on_interaction=rows.append,
+    )
+    assert 1 <= res.n_interactions <= 4 and len(rows) == res.n_interactions
+    assert rows[0]["contacts"] > 0 and rows[-1]["total_contacts"] >= rows[0]["contacts"]
+    assert all("chamfer_mm" in r for r in rows)
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["stop_reason"] == res.stop_reason
+    assert saved["spec"]["seed"] == 1 and "torch" in saved["versions"]
+    rec = read_recording(tmp_path / "episode.mcap")
+    assert rec.complete and rec.topics["/metrics"].count == res.n_interactions
+    assert rec.topics["/belief"].count >= 1 and "/ground_truth" in rec.topics
+    assert (tmp_path / "episode.png").stat().st_size > 10_000
+
+
+def test_arm_episode_plans_and_executes(tmp_path):
+    res, summary = run_episode(
+        EpisodeSpec(object="ball-small", mode="rolling", completer="gpis", planner="ompl"),
+        ExploreConfig(max_interactions=2, **FAST),
+    )
+    first, second = res.interactions
+    assert first["contacts"] > 0
+    assert second["planned"] >= 1 and second["ik_ok"] > 0
+    assert second["motion_cost"] > 0 and second["score"] <= second["ig"]
+    assert summary["stop_reason"] in ("max-interactions", "converged")
+
+
+def test_same_seed_same_episode():
+    spec = EpisodeSpec(object="cylinder-small", mode="grasp", completer="superquadric", seed=4)
+    cfg = dict(max_interactions=3, arm=False, **FAST)
+    a = run_episode(spec, ExploreConfig(**cfg))[0]
+    b = run_episode(spec, ExploreConfig(**cfg))[0]
+    assert [r["contacts"] for r in a.interactions] == [r["contacts"] for r in b.interactions]
+    np.testing.assert_allclose(a.belief.points, b.belief.points)
+
+
+def test_adaptive_mode_rolls_on_curves_and_grazes_flats():
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(4000, 3))
+    ball = 0.03 * u / np.linalg.norm(u, axis=1, keepdims=True)
+    assert local_mode(Belief(ball), ball[0]) == "palm-rolling"
+    flat = np.c_[rng.uniform(-0.03, 0.03, (4000, 2)), np.zeros(4000)]
+    assert local_mode(Belief(flat), flat[0]) == "finger-grazing"
+
+
+def test_cli_explore_floating_and_errors(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(
+        build_app(),
+        [
+            "explore",
+            "--mode",
+            "adaptive",
+            "--object",
+            "box-small",
+            "--completer",
+            "superquadric",
+            "--floating",
+            "--max-interactions",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert data["interactions"] >= 1 and (tmp_path / "episode.mcap").exists()
+    res = runner.invoke(
+        build_app(),
+        ["explore", "--gripper", "parallel-jaw", "--mode", "rolling", "--out", str(tmp_path)],
+    )
+    assert res.exit_code == 2 and "needs a gripper with palm" in res.stderr
+    res = runner.invoke(build_app(), ["explore", "--policy", "curious", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "policy" in res.stderr
+    res = runner.invoke(
+        build_app(), ["explore", "--planner", "rrt", "--completer", "gpis", "--out", str(tmp_path)]
+    )
+    assert res.exit_code == 2 and "unknown planner" in res.stderr
+
+
+@pytest.mark.parametrize("policy", ["spread"])
+def test_spread_policy_uses_samples(policy):
+    res, _ = run_episode(
+        EpisodeSpec(object="ball-small", mode="rolling", completer="gpis", seed=2),
+        ExploreConfig(max_interactions=2, arm=False, policy=policy, **FAST),
+    )
+    assert res.config["n_samples"] >= 2 and res.n_interactions == 2
