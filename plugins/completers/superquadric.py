@@ -54,8 +54,12 @@ def _residuals(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) -
     )
     grad = (grad @ R.T) / (np.linalg.norm(grad, axis=1, keepdims=True) + 1e-12)
     normal = 0.01 * (1.0 - np.sum(grad * nrm, axis=1))
-    prior = [0.02 * (e1 - 1.0), 0.02 * (e2 - 1.0), *(0.1 * (np.log(a) - np.log(r0)))]
-    return np.concatenate([radial, normal, 1e-3 * np.asarray(prior)])
+    # Priors towards an ellipsoid of the first-guess radius: a one-sided patch leaves
+    # the far extents unconstrained. Weighted by sqrt(n) so that a scale off by a factor
+    # e costs as much as a 2 mm radial error at every contact.
+    w = np.sqrt(len(pts))
+    prior = [1e-3 * w * (e1 - 1.0), 1e-3 * w * (e2 - 1.0), *(2e-3 * w * np.log(a / r0))]
+    return np.concatenate([radial, normal, np.asarray(prior)])
 
 
 def fit_superquadric(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
