@@ -17,6 +17,7 @@ from . import (
     plugins_cmd,
     record_cmd,
     touch_cmd,
+    train_cmd,
 )
 from .common import EXIT_FAILED, handle_errors
 
@@ -51,6 +52,7 @@ def build_app() -> typer.Typer:
     app.command("explore")(handle_errors(explore_cmd.explore))
     app.command("touch")(handle_errors(touch_cmd.touch))
     app.command("generate")(handle_errors(generate_cmd.generate))
+    app.command("train")(handle_errors(train_cmd.train))
     app.command("complete")(handle_errors(complete_cmd.complete))
     app.command("eval-completion")(handle_errors(complete_cmd.eval_completion))
     _add_plugin_commands(app)
