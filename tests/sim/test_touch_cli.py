@@ -56,3 +56,9 @@ def test_bad_input(tmp_path):
     broken.write_text("solid x\nendsolid x\n")
     res = run("touch", "--object", broken, "--out", tmp_path)
     assert res.exit_code == 2 and "Traceback" not in res.stderr
+
+
+def test_out_of_reach_start_is_a_clear_failure(tmp_path):
+    res = run("touch", "--arm", "--standoff-mm", "1500", "--out", tmp_path)
+    assert res.exit_code == 1
+    assert "out of the arm's reach" in res.stderr and "Traceback" not in res.stderr
