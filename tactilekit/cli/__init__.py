@@ -10,6 +10,7 @@ import typer
 
 from .. import __version__
 from . import (
+    bench_cmd,
     complete_cmd,
     explore_cmd,
     generate_cmd,
@@ -53,6 +54,8 @@ def build_app() -> typer.Typer:
     app.command("touch")(handle_errors(touch_cmd.touch))
     app.command("generate")(handle_errors(generate_cmd.generate))
     app.command("train")(handle_errors(train_cmd.train))
+    app.command("benchmark")(handle_errors(bench_cmd.benchmark))
+    app.command("report")(handle_errors(bench_cmd.report))
     app.command("complete")(handle_errors(complete_cmd.complete))
     app.command("eval-completion")(handle_errors(complete_cmd.eval_completion))
     _add_plugin_commands(app)

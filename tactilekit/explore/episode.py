@@ -297,7 +297,12 @@ class Explorer:
         self.clock += traj.duration
 
     def run(self, start_pose: np.ndarray) -> EpisodeResult:
-        from ..geometry.metrics import chamfer_distance, contact_volume, fscore
+        from ..geometry.metrics import (
+            chamfer_distance,
+            contact_volume,
+            fscore,
+            normalized_chamfer,
+        )
 
         cfg = self.cfg
         t_start = time.perf_counter()
@@ -344,6 +349,7 @@ class Explorer:
             row["time_completion_s"] = time.perf_counter() - t
             if self.gt is not None:
                 row["chamfer_mm"] = 1000.0 * chamfer_distance(belief.points, self.gt)
+                row["chamfer_norm"] = normalized_chamfer(belief.points, self.gt)
                 row["fscore"] = fscore(belief.points, self.gt, 0.005)[0]
             converged = conv.update(belief.points)
             row["belief_change_mm"] = 1000.0 * conv.history[-1] if conv.history else None

@@ -1,0 +1,1 @@
+"""The paper's experiment in batch: trials, a resumable results store, reports."""

@@ -1,0 +1,210 @@
+"""Table I and Fig. 6 of the paper from a results store."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .store import read_store
+
+SHORT = {"grasp-release": "GR", "finger-grazing": "FG", "palm-rolling": "PR", "adaptive": "AD"}
+#: The paper's real-robot means (Table I, section V-C), per mode.
+PAPER = {
+    "chamfer": {"grasp-release": 0.114, "finger-grazing": 0.067, "palm-rolling": 0.077},
+    "interactions": {"grasp-release": 11.2, "finger-grazing": 9.2, "palm-rolling": 7.6},
+    "volume_mm3": {"grasp-release": 70, "finger-grazing": 302, "palm-rolling": 294},
+    "fewer_interactions_pct": 34,
+    "accuracy_improvement_pct": 55,
+}
+
+
+def _arm(r: dict[str, Any]) -> str:
+    t = r["trial"]
+    return t["mode"] if t.get("policy", "coverage") == "coverage" else f"{t['mode']}+{t['policy']}"
+
+
+def aggregate(results: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
+    """metric -> object -> arm -> mean over trials."""
+    acc: dict[str, dict[str, dict[str, list[float]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list))
+    )
+    for r in results:
+        if r.get("status") != "ok":
+            continue
+        obj, arm = r["trial"]["object"], _arm(r)
+        if r.get("final_chamfer_mm") is not None:
+            acc["chamfer_mm"][obj][arm].append(r["final_chamfer_mm"])
+            last = r["per_interaction"][-1]
+            if last.get("chamfer_norm") is not None:
+                acc["chamfer_norm"][obj][arm].append(last["chamfer_norm"])
+        acc["interactions"][obj][arm].append(r["interactions"])
+        acc["volume_mm3"][obj][arm].append(r["contact_volume_per_interaction_mm3"])
+    return {
+        m: {o: {a: float(np.mean(v)) for a, v in d.items()} for o, d in objs.items()}
+        for m, objs in acc.items()
+    }
+
+
+def table_markdown(agg: dict[str, Any], arms: list[str]) -> str:
+    """Table I: Chamfer (mm), interactions to converge, contact volume; best in bold."""
+    metrics = [
+        ("chamfer_mm", "Chamfer (mm)", min),
+        ("interactions", "# interactions", min),
+        ("volume_mm3", "contact volume (mm^3)", max),
+    ]
+    head = (
+        "| object | "
+        + " | ".join(f"{label} {SHORT.get(a, a)}" for _, label, _ in metrics for a in arms)
+        + " |"
+    )
+    lines = [head, "|---" * (1 + len(metrics) * len(arms)) + "|"]
+    objects = sorted({o for m in agg.values() for o in m})
+    for o in [*objects, "mean"]:
+        cells = []
+        for key, _, best_fn in metrics:
+            table = agg.get(key, {})
+            if o == "mean":
+                vals = {
+                    a: float(np.mean([table[x][a] for x in table if a in table[x]]))
+                    for a in arms
+                    if any(a in table[x] for x in table)
+                }
+            else:
+                vals = table.get(o, {})
+            best = best_fn(vals.values()) if vals else None
+            for a in arms:
+                v = vals.get(a)
+                s = "-" if v is None else (f"{v:.1f}" if key != "volume_mm3" else f"{v:.0f}")
+                cells.append(f"**{s}**" if v is not None and v == best else s)
+        lines.append(f"| {o} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def headline(agg: dict[str, Any]) -> dict[str, float | None]:
+    """Fewer interactions and accuracy improvement of the dynamic modes over grasping."""
+
+    def mean(metric: str, arm: str) -> float | None:
+        vals = [d[arm] for d in agg.get(metric, {}).values() if arm in d]
+        return float(np.mean(vals)) if vals else None
+
+    gr_i, gr_c = mean("interactions", "grasp-release"), mean("chamfer_mm", "grasp-release")
+    dyn_i = [mean("interactions", m) for m in ("finger-grazing", "palm-rolling")]
+    dyn_c = [mean("chamfer_mm", m) for m in ("finger-grazing", "palm-rolling")]
+    dyn_i = [v for v in dyn_i if v is not None]
+    dyn_c = [v for v in dyn_c if v is not None]
+    out: dict[str, float | None] = {
+        "fewer_interactions_pct": None,
+        "accuracy_improvement_pct": None,
+    }
+    if gr_i and dyn_i:
+        out["fewer_interactions_pct"] = 100.0 * (1.0 - np.mean(dyn_i) / gr_i)
+    if gr_c and dyn_c:
+        out["accuracy_improvement_pct"] = 100.0 * (1.0 - np.mean(dyn_c) / gr_c)
+    return out
+
+
+def figures(results: list[dict[str, Any]], agg: dict[str, Any], arms: list[str], out: Path):
+    """Fig. 6 (a)-(d): Chamfer, interactions, contact volume per mode; Chamfer vs time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for key, label, name in (
+        ("chamfer_mm", "final Chamfer distance (mm)", "fig6a_chamfer"),
+        ("interactions", "interactions to converge", "fig6b_interactions"),
+        ("volume_mm3", "contact volume per interaction (mm^3)", "fig6c_contact_volume"),
+    ):
+        table = agg.get(key, {})
+        fig, ax = plt.subplots(figsize=(5, 3.6))
+        vals = [[table[o][a] for o in table if a in table[o]] for a in arms]
+        ax.bar(
+            [SHORT.get(a, a) for a in arms],
+            [np.mean(v) if v else 0 for v in vals],
+            yerr=[np.std(v) if v else 0 for v in vals],
+            capsize=4,
+            color=["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"][: len(arms)],
+        )
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+        fig.tight_layout()
+        p = out / f"{name}.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for a in arms:
+        curves = [
+            [row.get("chamfer_mm") for row in r["per_interaction"]]
+            for r in results
+            if r.get("status") == "ok" and _arm(r) == a
+        ]
+        if not curves:
+            continue
+        n = max(len(c) for c in curves)
+        # A converged episode keeps its last belief: carry it forward to the end.
+        filled = np.array([[c[min(i, len(c) - 1)] or np.nan for i in range(n)] for c in curves])
+        ax.plot(np.arange(n), np.nanmean(filled, axis=0), "o-", ms=3, label=SHORT.get(a, a))
+    ax.set_xlabel("interaction")
+    ax.set_ylabel("Chamfer distance (mm)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    p = out / "fig6d_convergence.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
+    store = read_store(results_path)
+    ok = [r for r in store.results if r.get("status") == "ok"]
+    agg = aggregate(ok)
+    arms = sorted(
+        {_arm(r) for r in ok},
+        key=lambda a: (list(SHORT).index(a.split("+")[0]) if a.split("+")[0] in SHORT else 9, a),
+    )
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = table_markdown(agg, arms)
+    head = headline(agg)
+    pics = figures(ok, agg, arms, out) if ok else []
+    times = [r["wall_time_s"] for r in ok if "wall_time_s" in r]
+    md = [
+        "# Benchmark report",
+        "",
+        f"{len(ok)} finished trials ({len(store.results) - len(ok)} failed,"
+        f" {len(store.corrupt_lines)} corrupt lines skipped).",
+        "",
+        table,
+        "",
+        "| headline | this run | paper |",
+        "|---|---|---|",
+        "| fewer interactions, dynamic modes vs grasp-release |"
+        f" {_pct(head['fewer_interactions_pct'])} | {PAPER['fewer_interactions_pct']} % |",
+        f"| accuracy improvement (Chamfer) | {_pct(head['accuracy_improvement_pct'])}"
+        f" | {PAPER['accuracy_improvement_pct']} % |",
+        "",
+        f"time per trial: median {np.median(times):.1f} s" if times else "",
+    ]
+    (out / "report.md").write_text("\n".join(md) + "\n")
+    return {
+        "trials": len(ok),
+        "failed": len(store.results) - len(ok),
+        "corrupt_lines": store.corrupt_lines,
+        "table": table,
+        "headline": head,
+        "figures": [str(p) for p in pics],
+        "report": str(out / "report.md"),
+        "median_trial_s": float(np.median(times)) if times else None,
+    }
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{v:.0f} %"

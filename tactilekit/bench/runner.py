@@ -1,0 +1,211 @@
+"""Running the protocol: objects x modes x initial poses, locally or on Ray.
+
+Each trial's seed is derived from the run's seed and the trial's key, so the same
+trial gives the same result whichever executor, worker or order runs it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError, TactilekitError
+from .store import append_result, read_store
+
+PAPER_MODES = ("grasp-release", "finger-grazing", "palm-rolling")
+
+
+@dataclass(frozen=True)
+class Trial:
+    object: str
+    mode: str
+    trial: int
+    completer: str = "spvd"
+    planner: str = "ompl"
+    policy: str = "coverage"
+    gripper: str = "inspire"
+
+    @property
+    def key(self) -> str:
+        return "|".join(str(v) for v in asdict(self).values())
+
+
+@dataclass
+class BenchConfig:
+    """The experiment: which trials and how each episode runs."""
+
+    objects: tuple[str, ...]
+    modes: tuple[str, ...] = PAPER_MODES
+    trials: tuple[int, ...] = (0, 1, 2, 3, 4)
+    completer: str = "spvd"
+    planner: str = "ompl"
+    policies: tuple[str, ...] = ("coverage",)
+    gripper: str = "inspire"
+    seed: int = 0
+    max_interactions: int = 20
+    arm: bool = True
+    n_points: int = 2048
+    episode: dict[str, Any] = field(default_factory=dict)
+
+    def trial_list(self) -> list[Trial]:
+        return [
+            Trial(o, m, t, self.completer, self.planner, p, self.gripper)
+            for p in self.policies
+            for m in self.modes
+            for o in self.objects
+            for t in self.trials
+        ]
+
+
+def trial_seed(seed: int, key: str) -> int:
+    digest = hashlib.sha256(f"{seed}|{key}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+def run_trial(trial: Trial, cfg: BenchConfig) -> dict[str, Any]:
+    """One episode; returns the result line (status "ok" or "failed" with the error)."""
+    from ..explore.episode import ExploreConfig
+    from ..explore.run import EpisodeSpec, run_episode
+
+    seed = trial_seed(cfg.seed, trial.key)
+    spec = EpisodeSpec(
+        object=trial.object,
+        gripper=trial.gripper,
+        mode=trial.mode,
+        completer=trial.completer,
+        planner=trial.planner,
+        trial=trial.trial,
+        seed=seed,
+    )
+    ecfg = ExploreConfig(
+        max_interactions=cfg.max_interactions,
+        policy=trial.policy,
+        arm=cfg.arm,
+        n_points=cfg.n_points,
+        **cfg.episode,
+    )
+    t0 = time.perf_counter()
+    base = {"key": trial.key, "trial": asdict(trial), "seed": seed}
+    try:
+        _, summary = run_episode(spec, ecfg)
+    except TactilekitError as exc:
+        return {
+            **base,
+            "status": "failed",
+            "error": str(exc),
+            "wall_time_s": time.perf_counter() - t0,
+        }
+    except Exception as exc:  # a bug in one trial must not lose the others
+        return {
+            **base,
+            "status": "failed",
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(limit=5),
+            "wall_time_s": time.perf_counter() - t0,
+        }
+    return {**base, "status": "ok", **summary}
+
+
+def _check(cfg: BenchConfig) -> None:
+    from ..explore.episode import ADAPTIVE
+    from ..geometry.catalogue import object_names
+    from ..plugins import get_registry
+
+    reg = get_registry()
+    names = set(object_names())
+    for o in cfg.objects:
+        if o not in names and not Path(o).is_file():
+            from ..errors import UnknownNameError
+
+            raise UnknownNameError("object", o, names)
+    reg.get("gripper", cfg.gripper)
+    reg.get("completer", cfg.completer)
+    reg.get("planner", cfg.planner)
+    for m in cfg.modes:
+        if m != ADAPTIVE:
+            reg.get("contact_mode", m)
+    for p in cfg.policies:
+        if p not in ("coverage", "spread"):
+            raise InputError(f"policy must be 'coverage' or 'spread', got {p!r}")
+
+
+def run_benchmark(
+    results: str | Path,
+    cfg: BenchConfig,
+    workers: int = 1,
+    executor: str = "local",
+    address: str | None = None,
+    on_result: Callable[[dict[str, Any], int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run every trial of ``cfg`` not yet in ``results``; returns counts."""
+    _check(cfg)
+    store = read_store(results)
+    done = store.done
+    trials = cfg.trial_list()
+    todo = [t for t in trials if t.key not in done]
+    total, finished = len(trials), len(trials) - len(todo)
+    failed = 0
+
+    def record(line: dict[str, Any]) -> None:
+        nonlocal finished, failed
+        append_result(results, line)
+        if line["status"] == "ok":
+            finished += 1
+        else:
+            failed += 1
+        if on_result:
+            on_result(line, finished, total)
+
+    if executor == "ray":
+        _run_ray(todo, cfg, address, record)
+    elif executor != "local":
+        raise InputError(f"executor must be 'local' or 'ray', got {executor!r}")
+    elif workers <= 1:
+        for t in todo:
+            record(run_trial(t, cfg))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_trial, t, cfg): t for t in todo}
+            try:
+                for fut in as_completed(futures):
+                    try:
+                        line = fut.result()
+                    except Exception as exc:  # a worker that died
+                        t = futures[fut]
+                        line = {
+                            "key": t.key,
+                            "trial": asdict(t),
+                            "status": "failed",
+                            "error": f"worker died: {type(exc).__name__}: {exc}",
+                        }
+                    record(line)
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    return {
+        "trials": total,
+        "done": finished,
+        "failed": failed,
+        "corrupt_lines": store.corrupt_lines,
+        "other_version": store.other_version,
+    }
+
+
+def _run_ray(todo: Iterable[Trial], cfg: BenchConfig, address: str | None, record) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--executor ray needs Ray: pip install 'ray[default]'") from None
+    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    remote = ray.remote(run_trial)
+    pending = [remote.remote(t, cfg) for t in todo]
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        record(ray.get(ready[0]))

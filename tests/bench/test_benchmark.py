@@ -1,0 +1,133 @@
+"""Batch runs: the store, resume, corrupt lines, executors, the report."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from tactilekit.bench.report import report
+from tactilekit.bench.runner import BenchConfig, run_benchmark
+from tactilekit.bench.store import append_result, read_store
+from tactilekit.cli import build_app
+
+TINY = dict(
+    objects=("ball-small",),
+    modes=("grasp-release", "palm-rolling"),
+    trials=(0,),
+    completer="superquadric",
+    max_interactions=2,
+    arm=False,
+    n_points=256,
+)
+
+
+def strip(r):
+    return {k: v for k, v in r.items() if k not in ("wall_time_s", "per_interaction", "config")}
+
+
+def test_run_resume_and_report(tmp_path):
+    path = tmp_path / "results.jsonl"
+    counts = run_benchmark(path, BenchConfig(**TINY))
+    assert counts == {"trials": 2, "done": 2, "failed": 0, "corrupt_lines": [], "other_version": 0}
+    first = read_store(path).results
+    assert {r["trial"]["mode"] for r in first} == {"grasp-release", "palm-rolling"}
+    assert all(r["interactions"] >= 1 and "versions" in r for r in first)
+    # Running the same command twice does no work twice.
+    again = run_benchmark(path, BenchConfig(**TINY))
+    assert again["done"] == 2 and len(read_store(path).results) == 2
+    out = report(path, tmp_path / "report")
+    assert out["trials"] == 2 and "ball-small" in out["table"]
+    assert len(out["figures"]) == 4 and (tmp_path / "report" / "report.md").is_file()
+
+
+def test_corrupt_and_foreign_lines_are_skipped_and_rerun(tmp_path):
+    path = tmp_path / "results.jsonl"
+    run_benchmark(path, BenchConfig(**{**TINY, "modes": ("grasp-release",)}))
+    key = read_store(path).results[0]["key"]
+    text = path.read_text()
+    # A crash mid-line, then a line from another version of tactilekit.
+    path.write_text(
+        text
+        + json.dumps({"schema_version": 99, "key": "x", "status": "ok"})
+        + "\n"
+        + text[: len(text) // 2]
+    )
+    store = read_store(path)
+    assert len(store.results) == 1 and store.corrupt_lines == [3] and store.other_version == 1
+    counts = run_benchmark(path, BenchConfig(**TINY))  # adds palm-rolling only
+    assert counts["done"] == 2 and counts["corrupt_lines"] == [3]
+    store = read_store(path)
+    assert sum(r["key"] == key for r in store.results) == 1
+    assert len(store.results) == 2
+
+
+def test_workers_give_the_same_results(tmp_path):
+    a = run_benchmark(tmp_path / "a.jsonl", BenchConfig(**TINY), workers=1)
+    b = run_benchmark(tmp_path / "b.jsonl", BenchConfig(**TINY), workers=2)
+    assert a["done"] == b["done"] == 2
+    ra = sorted(read_store(tmp_path / "a.jsonl").results, key=lambda r: r["key"])
+    rb = sorted(read_store(tmp_path / "b.jsonl").results, key=lambda r: r["key"])
+    for x, y in zip(ra, rb, strict=True):
+        assert strip(x)["final_chamfer_mm"] == pytest.approx(strip(y)["final_chamfer_mm"])
+        assert x["seed"] == y["seed"]
+
+
+def test_failed_trial_is_recorded_and_retried(tmp_path, monkeypatch):
+    import tactilekit.bench.runner as runner
+
+    path = tmp_path / "r.jsonl"
+    real = runner.run_trial
+    monkeypatch.setattr(
+        runner,
+        "run_trial",
+        lambda t, cfg: {
+            "key": t.key,
+            "trial": {"object": t.object, "mode": t.mode, "trial": t.trial},
+            "status": "failed",
+            "error": "planner exploded",
+        },
+    )
+    counts = run_benchmark(path, BenchConfig(**TINY))
+    assert counts["failed"] == 2 and counts["done"] == 0
+    monkeypatch.setattr(runner, "run_trial", real)
+    assert run_benchmark(path, BenchConfig(**TINY))["done"] == 2
+
+
+def test_append_closes_a_torn_line(tmp_path):
+    path = tmp_path / "r.jsonl"
+    path.write_text('{"schema_version": 1, "key": "a", "sta')
+    append_result(path, {"key": "b", "status": "ok"})
+    store = read_store(path)
+    assert [r["key"] for r in store.results] == ["b"] and store.corrupt_lines == [1]
+
+
+def test_cli_benchmark_report_and_errors(tmp_path):
+    runner = CliRunner()
+    res_path = tmp_path / "results.jsonl"
+    base = [
+        "benchmark",
+        "--results",
+        str(res_path),
+        "--objects",
+        "box-small",
+        "--modes",
+        "grasp",
+        "--trials",
+        "1",
+        "--completer",
+        "superquadric",
+        "--floating",
+        "--max-interactions",
+        "2",
+    ]
+    res = runner.invoke(build_app(), [*base, "--json"])
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["done"] == 1
+    res = runner.invoke(build_app(), ["report", str(res_path), "--json"])
+    assert res.exit_code == 0 and json.loads(res.stdout)["trials"] == 1
+    res = runner.invoke(build_app(), [*base[:3], "--objects", "ball-smal"])
+    assert res.exit_code == 2 and "Did you mean 'ball-small'" in res.stderr
+    res = runner.invoke(build_app(), [*base, "--executor", "slurm"])
+    assert res.exit_code == 2 and "executor" in res.stderr
+    res = runner.invoke(build_app(), ["report", str(tmp_path / "none.jsonl")])
+    assert res.exit_code == 2 and "no such results file" in res.stderr
