@@ -131,3 +131,15 @@ def test_cli_benchmark_report_and_errors(tmp_path):
     assert res.exit_code == 2 and "executor" in res.stderr
     res = runner.invoke(build_app(), ["report", str(tmp_path / "none.jsonl")])
     assert res.exit_code == 2 and "no such results file" in res.stderr
+
+
+def test_ray_executor_gives_the_local_results(tmp_path):
+    pytest.importorskip("ray")
+    cfg = BenchConfig(**{**TINY, "modes": ("grasp-release",)})
+    run_benchmark(tmp_path / "local.jsonl", cfg)
+    run_benchmark(tmp_path / "ray.jsonl", cfg, executor="ray")
+    (a,), (b,) = (
+        read_store(tmp_path / "local.jsonl").results,
+        read_store(tmp_path / "ray.jsonl").results,
+    )
+    assert a["key"] == b["key"] and a["final_chamfer_mm"] == pytest.approx(b["final_chamfer_mm"])

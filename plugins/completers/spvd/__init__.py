@@ -1,0 +1,24 @@
+"""The ``spvd`` completer: conditional sparse point-voxel diffusion (the paper's model).
+
+Importing this package is cheap: torch is imported when a completer is built or a
+training run starts, not at plugin discovery.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from tactilekit import hookimpl
+
+from .completer import DEFAULT_CHECKPOINT, SPVDCompleter
+
+__all__ = ["DEFAULT_CHECKPOINT", "SPVDCompleter"]
+
+
+@hookimpl
+def tactilekit_register_completers(register: Any) -> None:
+    register(
+        "spvd",
+        SPVDCompleter,
+        "Sparse point-voxel diffusion conditioned on contacts and normals (the paper's)",
+    )

@@ -1,0 +1,234 @@
+"""The ``spvd`` completer: conditional sparse point-voxel diffusion, novel points only."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tactilekit.errors import CheckpointError, InputError
+from tactilekit.interfaces import Completer
+from tactilekit.types import Belief, TactileCloud
+
+from .preprocess import check_cloud, estimate_normals, normalization
+
+#: The shipped weights, trained on simulated contacts on primitives.
+DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-primitives.safetensors"
+#: DDIM steps when neither the caller nor the checkpoint says (see docs/completion.md).
+DEFAULT_STEPS = 10
+#: Contacts beyond this many are subsampled: their voxel means change little, the cost does.
+MAX_CONTACTS = 4096
+MAX_POINTS = 100_000
+MAX_SAMPLES = 64
+
+
+def import_torch():
+    """Import torch the way this plugin needs it on a small CPU.
+
+    ``OMP_WAIT_POLICY=PASSIVE`` must be in the environment before torch (its OpenMP
+    runtime) loads, or ops stall 10x at random under load on 2 cores; it is set here
+    (unless the user chose otherwise) when torch is not loaded yet; entry points that
+    import torch earlier should set it themselves. Flushing denormals avoids another
+    observed 20x slowdown. Both only change speed, not results beyond rounding.
+    """
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    import torch
+
+    torch.set_flush_denormal(True)
+    return torch
+
+
+class SPVDCompleter(Completer):
+    """Shape completion by conditional sparse point-voxel diffusion (the paper's SPVD).
+
+    The ``N`` output points are generated anew from noise, conditioned on the measured
+    contacts and their normals; the output never contains the inputs. Contacts are
+    normalised per sample (``(P - mean) / (lambda * sigma)``, see
+    :func:`~tactilekit_plugins.completers.spvd.preprocess.normalization`) and the output
+    is mapped back, so the prediction follows the cloud's position and scale.
+
+    Parameters
+    ----------
+    checkpoint : str or Path, optional
+        A ``.safetensors`` checkpoint written by ``train``; None uses the shipped
+        ``weights/spvd-primitives.safetensors``.
+    steps : int, optional
+        DDIM steps; defaults to the checkpoint's recommendation, else 10.
+    device : str, optional
+        ``"cpu"``, ``"cuda"``, ...; None picks CUDA when available.
+    eta : float, optional
+        DDIM eta (0 deterministic, 1 DDPM-like); defaults to the checkpoint's, else 0.
+
+    Raises
+    ------
+    CheckpointError
+        The checkpoint is missing, unreadable or of another format or architecture.
+    """
+
+    name = "spvd"
+
+    def __init__(
+        self,
+        checkpoint: str | Path | None = None,
+        steps: int | None = None,
+        device: str | None = None,
+        eta: float | None = None,
+    ):
+        torch = import_torch()
+
+        from .checkpoint import load_checkpoint
+        from .diffusion import Schedule
+
+        if checkpoint is None:
+            if not DEFAULT_CHECKPOINT.is_file():
+                raise CheckpointError(
+                    f"the shipped SPVD weights ({DEFAULT_CHECKPOINT}) are not there yet:"
+                    " train a model with `tactilekit train` and pass checkpoint=PATH"
+                )
+            checkpoint = DEFAULT_CHECKPOINT
+        if device is None:
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        try:
+            self.device = torch.device(device)
+        except (RuntimeError, TypeError):
+            raise InputError(f"unknown torch device {device!r}") from None
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise InputError("device 'cuda' was asked for but CUDA is not available here")
+        self.checkpoint_path = Path(checkpoint)
+        ck = load_checkpoint(checkpoint, device=self.device)
+        self.model = ck.model
+        self.config = ck.config
+        self.lam = ck.lam
+        self.scale_mode = ck.scale
+        self.train_step = ck.step
+        self.clip_x0 = ck.sampler.get("clip_x0", 8.0)
+        cfg = ck.config
+        self.schedule = Schedule(cfg.T, cfg.beta_start, cfg.beta_end)
+        chosen = steps if steps is not None else ck.sampler.get("steps", DEFAULT_STEPS)
+        if not isinstance(chosen, (int, np.integer)) or not 1 <= int(chosen) <= self.schedule.T:
+            raise InputError(
+                f"DDIM steps must be an integer in 1..{self.schedule.T}, got {chosen!r}"
+            )
+        self.steps = int(chosen)
+        eta = float(ck.sampler.get("eta", 0.0) if eta is None else eta)
+        if not 0.0 <= eta <= 1.0:
+            raise InputError(f"DDIM eta must be in [0, 1], got {eta}")
+        self.eta = eta
+
+    def complete(
+        self,
+        cloud: TactileCloud,
+        n_points: int = 2048,
+        n_samples: int = 1,
+        rng: np.random.Generator | None = None,
+    ) -> Belief:
+        """Predict ``n_points`` surface points (world frame, m) from the contacts in ``cloud``.
+
+        Parameters
+        ----------
+        cloud : TactileCloud
+            Measured contacts (any number >= 2) with normals; all-zero normals are
+            estimated from the points.
+        n_points : int
+            Points per sample.
+        n_samples : int
+            Samples drawn together in one batched denoising run.
+        rng : numpy.random.Generator, optional
+            Seeds the diffusion noise: the same seed gives the same belief.
+
+        Returns
+        -------
+        Belief
+            ``points`` (n_points, 3) float64: the first sample; ``normals`` (n_points, 3)
+            float64 by local PCA, oriented away from the centroid; ``samples``
+            (n_samples, n_points, 3) float64 when n_samples > 1; ``info`` with timings.
+
+        Raises
+        ------
+        InputError
+            A bad cloud (empty, one point, NaN, all points equal, absurd scale) or bad
+            counts.
+        """
+        import torch
+
+        from .diffusion import ddim_sample
+
+        t0 = time.perf_counter()
+        n_points = _count(n_points, "n_points", MAX_POINTS)
+        n_samples = _count(n_samples, "n_samples", MAX_SAMPLES)
+        points, normals = check_cloud(cloud)
+        rng = rng if rng is not None else np.random.default_rng()
+        seed = int(rng.integers(0, 2**63 - 1))
+        if len(points) > MAX_CONTACTS:
+            keep = np.sort(np.random.default_rng(seed).choice(len(points), MAX_CONTACTS, False))
+            points, normals = points[keep], normals[keep]
+        mean, scale = normalization(points, self.lam, self.scale_mode)
+
+        dev = self.device
+        cp = torch.as_tensor((points - mean) / scale, dtype=torch.float32, device=dev)
+        cn = torch.as_tensor(normals, dtype=torch.float32, device=dev)
+        m = cp.shape[0]
+        cp, cn = cp.repeat(n_samples, 1), cn.repeat(n_samples, 1)
+        cb = torch.arange(n_samples, device=dev).repeat_interleave(m)
+        generator = torch.Generator().manual_seed(seed)
+        model = self.model
+
+        def denoise(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+            return model(x, t, cp, cn, cb)
+
+        t1 = time.perf_counter()
+        with torch.inference_mode():
+            x = ddim_sample(
+                denoise,
+                self.schedule,
+                (n_samples, n_points, 3),
+                steps=self.steps,
+                eta=self.eta,
+                generator=generator,
+                device=dev,
+                clip_x0=self.clip_x0,
+            )
+        t2 = time.perf_counter()
+        samples = x.double().cpu().numpy() * scale + mean
+        first = samples[0]
+        belief_normals = estimate_normals(first) if n_points >= 3 else None
+        t3 = time.perf_counter()
+        info: dict[str, Any] = {
+            "completer": self.name,
+            "checkpoint": str(self.checkpoint_path),
+            "train_step": self.train_step,
+            "device": str(dev),
+            "steps": self.steps,
+            "eta": self.eta,
+            "n_samples": n_samples,
+            "n_contacts": int(m),
+            "normalization": {
+                "mean": mean.tolist(),
+                "scale": float(scale),
+                "lambda": self.lam,
+                "kind": self.scale_mode,
+            },
+            "seed": seed,
+            "time_s": t3 - t0,
+            "sampling_time_s": t2 - t1,
+            "time_per_step_s": (t2 - t1) / self.steps,
+        }
+        return Belief(
+            points=first,
+            normals=belief_normals,
+            samples=samples if n_samples > 1 else None,
+            info=info,
+        )
+
+
+def _count(value: Any, name: str, most: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{name} must be an integer, got {value!r}")
+    if not 1 <= int(value) <= most:
+        raise InputError(f"{name} must be in 1..{most}, got {value}")
+    return int(value)

@@ -1,0 +1,153 @@
+"""Diffusion schedule, the DDPM training loss and the DDIM sampler.
+
+Linear betas 1e-4 .. 0.02 over T = 1000 steps, epsilon prediction, MSE loss (SPVD's and
+the paper's setting). The DDIM sampler (Song et al. 2021) runs any number of steps with
+``eta = 0`` by default (deterministic given the initial noise), starts from Gaussian
+noise clamped to +-3 and draws several samples in one batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+#: model(x_t (B, N, 3), t (B,) int64) -> epsilon (B, N, 3); the condition is bound in.
+Denoiser = Callable[[Tensor, Tensor], Tensor]
+
+
+class Schedule:
+    """The linear beta schedule and its cumulative products.
+
+    Parameters
+    ----------
+    steps : int
+        T, the number of diffusion steps.
+    beta_start, beta_end : float
+        First and last beta.
+
+    Attributes
+    ----------
+    betas, alphas_cumprod : (T,) float64
+    """
+
+    def __init__(self, steps: int = 1000, beta_start: float = 1e-4, beta_end: float = 0.02):
+        if steps < 2:
+            raise ValueError("a diffusion schedule needs at least 2 steps")
+        self.T = steps
+        self.betas = torch.linspace(beta_start, beta_end, steps, dtype=torch.float64)
+        self.alphas_cumprod = torch.cumprod(1.0 - self.betas, 0)
+
+    def q_sample(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
+        """``x_t = sqrt(abar_t) x0 + sqrt(1 - abar_t) noise`` for (B, N, 3) x0, (B,) t."""
+        ab = self.alphas_cumprod.to(x0.device)[t].to(x0.dtype)[:, None, None]
+        return ab.sqrt() * x0 + (1.0 - ab).sqrt() * noise
+
+
+def training_loss(
+    denoise: Denoiser,
+    schedule: Schedule,
+    x0: Tensor,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """DDPM loss: MSE between the true and the predicted noise at uniform random t.
+
+    Parameters
+    ----------
+    denoise : callable
+        ``denoise(x_t, t)`` with the condition already bound.
+    x0 : (B, N, 3) float32
+        Clean targets (normalised).
+    generator : torch.Generator, optional
+        Source of t and of the noise (CPU generator; values are moved to x0's device).
+
+    Returns
+    -------
+    loss : () float32
+    """
+    b = x0.shape[0]
+    t = torch.randint(0, schedule.T, (b,), generator=generator).to(x0.device)
+    noise = torch.randn(x0.shape, generator=generator).to(x0.device, x0.dtype)
+    pred = denoise(schedule.q_sample(x0, t, noise), t)
+    return torch.mean((pred - noise) ** 2)
+
+
+def ddim_timesteps(T: int, steps: int) -> list[int]:
+    """Evenly spaced steps from T-1 down to 0 (both ends included, no repeats).
+
+    Starting at T-1 matters with few steps: a "leading" grid that starts lower would
+    begin from noise the model never saw at that level.
+    """
+    steps = max(1, min(int(steps), T))
+    if steps == 1:
+        return [T - 1]
+    grid = torch.linspace(T - 1, 0, steps).round().long().tolist()
+    out: list[int] = []
+    for t in grid:
+        if not out or t < out[-1]:
+            out.append(int(t))
+    return out
+
+
+@torch.no_grad()
+def ddim_sample(
+    denoise: Denoiser,
+    schedule: Schedule,
+    shape: tuple[int, int, int],
+    steps: int = 20,
+    eta: float = 0.0,
+    generator: torch.Generator | None = None,
+    device: torch.device | str = "cpu",
+    clip_x0: float | None = None,
+    noise_clamp: float = 3.0,
+) -> Tensor:
+    """Sample point clouds with DDIM.
+
+    Parameters
+    ----------
+    denoise : callable
+        ``denoise(x_t (B, N, 3), t (B,) int64) -> eps (B, N, 3)``.
+    shape : (B, N, 3)
+        B samples of N points, drawn together in one batch.
+    steps : int
+        Number of denoising steps (network evaluations).
+    eta : float
+        0 for deterministic DDIM, 1 for DDPM-like ancestral noise.
+    generator : torch.Generator, optional
+        CPU generator for the initial (and, with eta > 0, the per-step) noise: the result
+        depends only on it, not on the device.
+    clip_x0 : float, optional
+        Clamp each step's x0 prediction to +-clip_x0 (and re-derive epsilon from it, as
+        diffusers does); keeps an untrained or unsure model's output bounded.
+    noise_clamp : float
+        The initial noise is clamped to +-noise_clamp (SPVD's choice).
+
+    Returns
+    -------
+    x0 : (B, N, 3) float32
+    """
+    ab_all = schedule.alphas_cumprod
+    # One draw per sample, in order: sample k's noise does not depend on how many
+    # samples were asked for (a single draw of (B, N, 3) would not be a prefix).
+    x = torch.stack([torch.randn(shape[1:], generator=generator) for _ in range(shape[0])])
+    x = x.clamp_(-noise_clamp, noise_clamp).to(device, torch.float32)
+    ts = ddim_timesteps(schedule.T, steps)
+    for i, t in enumerate(ts):
+        ab = float(ab_all[t])
+        ab_prev = float(ab_all[ts[i + 1]]) if i + 1 < len(ts) else 1.0
+        tt = torch.full((shape[0],), t, dtype=torch.long, device=device)
+        eps = denoise(x, tt)
+        x0 = (x - (1.0 - ab) ** 0.5 * eps) / ab**0.5
+        if clip_x0 is not None:
+            x0 = x0.clamp(-clip_x0, clip_x0)
+            eps = (x - ab**0.5 * x0) / (1.0 - ab) ** 0.5
+        if i + 1 == len(ts):
+            x = x0
+            break
+        sigma = eta * ((1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)) ** 0.5
+        x = ab_prev**0.5 * x0 + max(0.0, 1 - ab_prev - sigma**2) ** 0.5 * eps
+        if sigma > 0:
+            z = torch.stack([torch.randn(shape[1:], generator=generator) for _ in range(shape[0])])
+            x = x + sigma * z.to(device, x.dtype)
+    return x

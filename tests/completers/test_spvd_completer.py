@@ -1,0 +1,337 @@
+"""The spvd completer: conformance, determinism, invariance, errors, checkpoints, training."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from tactilekit_plugins.completers.spvd import DEFAULT_CHECKPOINT, SPVDCompleter
+from tactilekit_plugins.completers.spvd.checkpoint import (
+    load_checkpoint,
+    save_checkpoint,
+)
+from tactilekit_plugins.completers.spvd.diffusion import Schedule
+from tactilekit_plugins.completers.spvd.model import SPVDConfig, SPVDUNet
+from tactilekit_plugins.completers.spvd.preprocess import estimate_normals
+from tactilekit_plugins.completers.spvd.synthetic import SyntheticSource
+from tactilekit_plugins.completers.spvd.train import TrainOptions, collate, make_example, train
+
+from tactilekit.errors import CheckpointError, InputError
+from tactilekit.plugins import create
+from tactilekit.testing import check_completer, sphere_patch_cloud
+from tactilekit.types import TactileCloud
+
+TINY = SPVDConfig(widths=(8, 16, 16), groups=4, time_dim=16, voxel_size=0.2)
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory):
+    """A random-weight tiny model, sampling with 4 DDIM steps."""
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("spvd") / "tiny.safetensors"
+    save_checkpoint(path, SPVDUNet(TINY), lam=1.0, step=0, sampler={"steps": 4, "clip_x0": 8.0})
+    return path
+
+
+@pytest.fixture(scope="module")
+def completer(tiny_ckpt):
+    return SPVDCompleter(tiny_ckpt, device="cpu")
+
+
+def cloud_from(points, normals=None):
+    points = np.asarray(points, float)
+    n = len(points)
+    return TactileCloud(
+        points=points,
+        normals=np.zeros((n, 3)) if normals is None else normals,
+        pressure=np.ones(n),
+        sensor_ids=np.zeros(n, np.int32),
+        taxel_ids=np.zeros(n, np.int32),
+        interaction=np.zeros(n, np.int32),
+        time=np.zeros(n),
+    )
+
+
+def test_conformance(completer):
+    check_completer(completer)
+
+
+def test_registered_and_created_through_the_registry(tiny_ckpt):
+    c = create("completer", "spvd", checkpoint=tiny_ckpt, steps=2, device="cpu")
+    assert isinstance(c, SPVDCompleter) and c.steps == 2
+
+
+@pytest.mark.skipif(DEFAULT_CHECKPOINT.exists(), reason="shipped weights are present")
+def test_missing_shipped_weights_is_a_clear_checkpoint_error():
+    with pytest.raises(CheckpointError, match="shipped SPVD weights"):
+        SPVDCompleter()
+
+
+def test_same_seed_same_output_and_samples_batched(completer):
+    cloud = sphere_patch_cloud(np.random.default_rng(1))
+    a = completer.complete(cloud, n_points=300, rng=np.random.default_rng(7))
+    b = completer.complete(cloud, n_points=300, rng=np.random.default_rng(7))
+    c = completer.complete(cloud, n_points=300, rng=np.random.default_rng(8))
+    assert np.array_equal(a.points, b.points)
+    assert not np.allclose(a.points, c.points)
+    s = completer.complete(cloud, n_points=300, n_samples=3, rng=np.random.default_rng(7))
+    assert s.samples.shape == (3, 300, 3)
+    assert np.array_equal(s.points, s.samples[0])
+    # samples differ from one another, and the first is the n_samples=1 result
+    assert not np.allclose(s.samples[0], s.samples[1])
+    assert np.allclose(s.samples[0], a.points, atol=1e-5)
+    assert s.info["steps"] == 4 and s.info["time_s"] > 0
+
+
+def test_output_never_contains_an_input_point(completer):
+    cloud = sphere_patch_cloud(np.random.default_rng(2))
+    out = completer.complete(cloud, n_points=512, rng=np.random.default_rng(0)).points
+    d = np.linalg.norm(out[:, None, :] - cloud.points[None, :, :], axis=2)
+    assert d.min() > 0.0
+
+
+def test_translation_and_scale_move_the_output_alike(completer):
+    cloud = sphere_patch_cloud(np.random.default_rng(3))
+    shift, factor = np.array([-0.4, 1.25, 0.5]), 3.0
+    moved = cloud_from(cloud.points * factor + shift, cloud.normals)
+    a = completer.complete(cloud, n_points=400, rng=np.random.default_rng(5))
+    b = completer.complete(moved, n_points=400, rng=np.random.default_rng(5))
+    na, nb = a.info["normalization"], b.info["normalization"]
+    assert np.isclose(nb["scale"], factor * na["scale"])
+    norm_a = (a.points - na["mean"]) / na["scale"]
+    norm_b = (b.points - nb["mean"]) / nb["scale"]
+    assert np.allclose(norm_a, norm_b, atol=1e-5)
+    assert np.allclose(b.points, a.points * factor + shift, atol=1e-5 * factor * na["scale"])
+
+
+def test_belief_normals_and_missing_input_normals(completer):
+    cloud = sphere_patch_cloud(np.random.default_rng(4))
+    bare = cloud_from(cloud.points)  # all-zero normals: estimated, no warning
+    with_normals = completer.complete(cloud, n_points=256, rng=np.random.default_rng(0))
+    without = completer.complete(bare, n_points=256, rng=np.random.default_rng(0))
+    for b in (with_normals, without):
+        assert np.allclose(np.linalg.norm(b.normals, axis=1), 1.0)
+
+
+def test_estimated_normals_point_outward_on_a_sphere():
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(500, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    n = estimate_normals(0.05 * u + [1.0, 2.0, 3.0])
+    assert np.mean(np.sum(n * u, axis=1) > 0.95) > 0.98
+    # degenerate: two points, collinear points: unit vectors, no warnings
+    with np.errstate(all="raise"):
+        for pts in ([[0, 0, 0], [0.01, 0, 0]], [[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]]):
+            assert np.allclose(np.linalg.norm(estimate_normals(np.array(pts, float)), axis=1), 1)
+
+
+BAD_CLOUDS = {
+    "empty": (TactileCloud(), "empty"),
+    "single": (cloud_from([[0.1, 0.2, 0.3]]), "single contact"),
+    "nan": (cloud_from([[0.1, 0.2, 0.3], [np.nan, 0, 0], [0, 0, 0.01]]), "NaN"),
+    "inf": (cloud_from([[0.1, 0.2, 0.3], [np.inf, 0, 0], [0, 0, 0.01]]), "NaN or infinite"),
+    "nan-normals": (
+        cloud_from([[0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]], np.full((3, 3), np.nan)),
+        "normal",
+    ),
+    "duplicates": (cloud_from(np.tile([[0.1, 0.2, 0.3]], (20, 1))), "same point"),
+    "huge": (cloud_from([[0, 0, 0], [6.0, 0, 0], [0, 1, 0]]), "metres"),
+    "tiny": (cloud_from([[0, 0, 0], [2e-4, 0, 0], [0, 3e-4, 0]]), "under 1 mm"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CLOUDS))
+def test_bad_clouds_are_input_errors(completer, case):
+    cloud, words = BAD_CLOUDS[case]
+    with pytest.raises(InputError, match=words) as info:
+        completer.complete(cloud, n_points=64)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"n_points": 0}, {"n_points": 2.5}, {"n_points": True}, {"n_samples": 0}]
+)
+def test_bad_counts_are_input_errors(completer, kwargs):
+    with pytest.raises(InputError):
+        completer.complete(sphere_patch_cloud(), **kwargs)
+
+
+def test_bad_sampler_settings_are_input_errors(tiny_ckpt):
+    with pytest.raises(InputError, match="DDIM steps"):
+        SPVDCompleter(tiny_ckpt, steps=0)
+    with pytest.raises(InputError, match="eta"):
+        SPVDCompleter(tiny_ckpt, eta=2.0)
+    with pytest.raises(InputError, match="device"):
+        SPVDCompleter(tiny_ckpt, device="not-a-device")
+
+
+def test_checkpoint_round_trip(tmp_path):
+    torch.manual_seed(3)
+    model = SPVDUNet(TINY)
+    path = save_checkpoint(
+        tmp_path / "m.safetensors", model, lam=1.5, step=42, sampler={"steps": 3}
+    )
+    ck = load_checkpoint(path)
+    assert ck.step == 42 and ck.lam == 1.5 and ck.config == TINY and ck.sampler == {"steps": 3}
+    for k, v in model.state_dict().items():
+        assert torch.equal(ck.model.state_dict()[k], v)
+    assert not list(tmp_path.glob(".*tmp"))  # the temporary file was moved into place
+    raw = path.read_bytes()
+    assert b"pickle" not in raw[:200] and raw[8:9] == b"{"  # safetensors header, no pickle
+
+
+def _rewrite_meta(src, dst, **changes):
+    from safetensors import safe_open
+    from safetensors.torch import save_file
+
+    with safe_open(str(src), "pt") as f:
+        meta = dict(f.metadata())
+        tensors = {k: f.get_tensor(k) for k in f.keys()}
+    meta.update(changes)
+    save_file(tensors, str(dst), metadata=meta)
+    return dst
+
+
+def test_broken_checkpoints_are_checkpoint_errors(tmp_path, tiny_ckpt):
+    raw = tiny_ckpt.read_bytes()
+    (tmp_path / "trunc.safetensors").write_bytes(raw[: len(raw) // 2])
+    (tmp_path / "junk.safetensors").write_bytes(b"\x00" * 64 + b"not a checkpoint")
+    (tmp_path / "empty.safetensors").write_bytes(b"")
+    other = json.loads(TINY.to_json())
+    other["widths"] = [8, 16, 32]
+    bad_arch = dict(json.loads(TINY.to_json()), arch_version=99)
+    cases = {
+        "missing.safetensors": "no SPVD checkpoint",
+        "trunc.safetensors": "not a readable",
+        "junk.safetensors": "not a readable",
+        "empty.safetensors": "not a readable",
+        "version.safetensors": "schema version",
+        "format.safetensors": "not a tactilekit SPVD",
+        "arch.safetensors": "architecture",
+        "widths.safetensors": "do not fit",
+    }
+    _rewrite_meta(tiny_ckpt, tmp_path / "version.safetensors", schema_version="99")
+    _rewrite_meta(tiny_ckpt, tmp_path / "format.safetensors", format="something-else")
+    _rewrite_meta(tiny_ckpt, tmp_path / "arch.safetensors", config=json.dumps(bad_arch))
+    _rewrite_meta(tiny_ckpt, tmp_path / "widths.safetensors", config=json.dumps(other))
+    for name, words in cases.items():
+        with pytest.raises(CheckpointError, match=words) as info:
+            SPVDCompleter(tmp_path / name)
+        assert "\n" not in str(info.value), name
+
+
+class BallSource:
+    """Trivially learnable: always the same 64 points of a 3 cm ball, touched on one cap."""
+
+    def __init__(self):
+        rng = np.random.default_rng(0)
+        self.cloud = sphere_patch_cloud(rng, n=120, cap=1.2)
+        u = rng.normal(size=(64, 3))
+        self.normals = u / np.linalg.norm(u, axis=1, keepdims=True)
+        self.points = np.array([0.5, 0.0, 0.03]) + 0.03 * self.normals
+
+    def __len__(self):
+        return 16
+
+    def get(self, index, rng):
+        return self.cloud, self.points, self.normals
+
+
+QUICK = dict(
+    n_points=64,
+    rotate=False,
+    noise_max=0.0,
+    normal_noise=0.0,
+    log_every=20,
+    save_every=1000,
+    val_samples=8,
+    warmup=0.02,
+)
+
+
+def mid_t_loss(model, source, opts):
+    """Noise-prediction MSE at t = 150, 300, 500 with fixed noise.
+
+    The uniform-t loss is dominated by small t, where the tangential part of the noise
+    on a surface cannot be predicted at all, and by large t, which the preconditioned
+    head gets right from the start; the middle is where a model learns the shape.
+    """
+    rng = np.random.default_rng(99)
+    exs = [make_example(source.cloud, source.points, rng, opts) for _ in range(8)]
+    x0, cp, cn, cb = collate(exs, "cpu")
+    sched, g, losses = Schedule(), torch.Generator().manual_seed(0), []
+    with torch.no_grad():
+        for t in (150, 300, 500):
+            noise = torch.randn(x0.shape, generator=g)
+            tt = torch.full((8,), t)
+            pred = model.eval()(sched.q_sample(x0, tt, noise), tt, cp, cn, cb)
+            losses.append(float(((pred - noise) ** 2).mean()))
+    return float(np.mean(losses))
+
+
+def test_tiny_model_learns_a_trivial_task(tmp_path):
+    opts = TrainOptions(val_every=150, **QUICK)
+    src = BallSource()
+    torch.manual_seed(0)
+    before = mid_t_loss(SPVDUNet(TINY), src, opts)  # train() initialises from the seed alike
+    res = train(src, tmp_path, steps=150, batch_size=4, lr=3e-3, config=TINY, options=opts)
+    after = mid_t_loss(load_checkpoint(res.model_path).model, src, opts)
+    assert res.finished and after < 0.85 * before, (before, after)
+    assert res.val_loss < res.history[0]["val_loss"]
+    lines = [json.loads(s) for s in (tmp_path / "train.jsonl").read_text().splitlines()]
+    assert {"step", "loss", "lr", "time"} <= set(lines[-1])
+    # the result loads as a completer; its output is around the ball, in the world frame
+    b = SPVDCompleter(res.model_path, steps=4).complete(
+        src.cloud, n_points=128, rng=np.random.default_rng(0)
+    )
+    r = np.linalg.norm(b.points - [0.5, 0.0, 0.03], axis=1)
+    assert np.isfinite(r).all() and np.median(r) < 0.3
+
+
+class Killed(Exception):
+    pass
+
+
+def test_interrupted_training_resumes_to_the_same_weights(tmp_path):
+    opts = TrainOptions(val_every=0, **dict(QUICK, save_every=3, log_every=1))
+    kw = dict(steps=6, batch_size=2, lr=1e-3, config=TINY, options=opts, seed=3)
+    straight = train(BallSource(), tmp_path / "a", **kw)
+
+    stopped = train(
+        BallSource(),
+        tmp_path / "b",
+        **dict(
+            kw,
+            options=TrainOptions(
+                val_every=0, max_time=0.0, **dict(QUICK, save_every=3, log_every=1)
+            ),
+        ),
+    )
+    assert stopped.step == 0 and not stopped.finished
+
+    def kill_at_5(info):  # dies after step 5, between the saves at 3 and 6
+        if info.get("step") == 5:
+            raise Killed
+
+    with pytest.raises(Killed):
+        train(BallSource(), tmp_path / "b", progress=kill_at_5, **kw)
+    assert load_checkpoint(tmp_path / "b" / "last.safetensors").step == 3
+    resumed = train(BallSource(), tmp_path / "b", **kw)
+    assert resumed.step == 6 and resumed.finished
+    assert resumed.history[0]["event"] == "resume" and resumed.history[0]["step"] == 3
+    a = load_checkpoint(straight.model_path).model.state_dict()
+    b = load_checkpoint(resumed.model_path).model.state_dict()
+    for k in a:
+        assert torch.allclose(a[k], b[k], atol=1e-6), k
+    again = train(BallSource(), tmp_path / "b", **kw)  # already done: nothing to do
+    assert again.step == 6 and again.history == []
+    with pytest.raises(CheckpointError, match="another architecture"):
+        train(BallSource(), tmp_path / "b", **dict(kw, steps=8, config=SPVDConfig()))
+
+
+def test_synthetic_source_gives_ordered_contacts_and_a_surface():
+    src = SyntheticSource(n_gt=512)
+    cloud, gt, gt_n = src.get(0, np.random.default_rng(0))
+    assert len(cloud) >= 1 and gt.shape == (512, 3) and gt_n.shape == (512, 3)
+    assert np.all(np.diff(cloud.interaction) >= 0)
+    assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1.0)
