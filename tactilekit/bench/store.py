@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..jsonable import jsonable
+
 RESULTS_SCHEMA_VERSION = 1
 
 
@@ -56,9 +58,7 @@ def append_result(path: str | Path, record: dict[str, Any]) -> None:
     """Append one result line; a torn previous line is closed off first."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    line = (
-        json.dumps({"schema_version": RESULTS_SCHEMA_VERSION, **record}, default=_jsonable) + "\n"
-    )
+    line = json.dumps({"schema_version": RESULTS_SCHEMA_VERSION, **record}, default=jsonable) + "\n"
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
     try:
         size = os.fstat(fd).st_size
@@ -71,13 +71,3 @@ def append_result(path: str | Path, record: dict[str, Any]) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def _jsonable(o: Any) -> Any:
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o).__name__)

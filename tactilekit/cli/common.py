@@ -20,6 +20,7 @@ import typer
 from rich.console import Console
 
 from ..errors import TactilekitError
+from ..jsonable import jsonable
 
 Seed = Annotated[
     int, typer.Option("--seed", help="Random seed; a run is reproducible from seed and options.")
@@ -31,16 +32,8 @@ Debug = Annotated[bool, typer.Option("--debug", help="Show tracebacks for errors
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
 def dumps(data: Any) -> str:
-    return json.dumps(data, default=_jsonable, indent=2)
+    return json.dumps(data, default=jsonable, indent=2)
 
 
 @dataclass

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..jsonable import jsonable
 from .episode import ADAPTIVE, EpisodeResult, ExploreConfig, Explorer, check_gripper_modes
 from .episode import start_pose_for_trial as _start_pose
 
@@ -93,17 +94,9 @@ def run_episode(
         "per_interaction": result.interactions,
     }
     if out is not None:
-        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_jsonable))
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
         _picture(result, gt, placed, out / "episode.png", spec)
     return result, summary
-
-
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o).__name__)
 
 
 def _picture(result: EpisodeResult, gt: np.ndarray, shape: Any, path: Path, spec) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..jsonable import jsonable
 from ..types import TactileCloud, TactileFrame
 from . import schemas
 
@@ -100,7 +101,7 @@ class Recorder:
 
     def write(self, topic: str, schema: dict[str, Any], t: float, message: dict[str, Any]) -> None:
         ns = round(t * 1e9)
-        data = json.dumps(message, default=_jsonable).encode()
+        data = json.dumps(message, default=jsonable).encode()
         self._writer.add_message(self._channel(topic, schema), ns, data, ns)
 
     def contacts(self, t: float, frame: TactileFrame | TactileCloud, topic: str = "/contacts"):
@@ -146,11 +147,3 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
