@@ -27,12 +27,14 @@ def evaluate_completer(
     from .geometry.metrics import chamfer_distance, fscore, normalized_chamfer
 
     n = len(dataset) if limit is None else min(limit, len(dataset))
-    # Spread a limited evaluation over records and levels instead of the first records.
-    order = (
-        np.arange(len(dataset))
-        if n == len(dataset)
-        else np.linspace(0, len(dataset) - 1, n).round().astype(int)
-    )
+    if n == len(dataset):
+        order = np.arange(n)
+    else:
+        # A limited evaluation still covers every truncation level and spreads over the
+        # records (and so the categories), instead of taking the first records.
+        levels = len(dataset.truncations)
+        k = np.arange(n)
+        order = ((k * len(dataset.records)) // n) * levels + k % levels
     rows = []
     for k, i in enumerate(order):
         cloud, rec, level = dataset.sample(int(i))

@@ -97,3 +97,19 @@ def test_eval_completion_tables(tiny_dataset, tmp_path):
 def test_eval_completion_bad_dataset(tmp_path):
     res = run("eval-completion", tmp_path, "-c", "gpis")
     assert res.exit_code == 2 and "not a tactilekit dataset" in res.stderr
+
+
+def test_limited_evaluation_covers_every_level(tiny_dataset):
+    from tactilekit.data import TactileDataset
+    from tactilekit.evaluation import evaluate_completer
+    from tactilekit.plugins import create
+
+    rows = evaluate_completer(
+        create("completer", "superquadric"),
+        TactileDataset(tiny_dataset, "test"),
+        n_points=128,
+        rng=np.random.default_rng(0),
+        limit=10,
+    )
+    assert sorted({r["truncation"] for r in rows}) == [round(0.1 * i, 1) for i in range(10)]
+    assert {r["record"] for r in rows} == {0, 1}
