@@ -52,7 +52,7 @@ class ExploreConfig:
     policy: str = "coverage"  # or "spread"
     candidates: CandidateConfig = field(default_factory=CandidateConfig)
     joint_weights: tuple[float, ...] = DEFAULT_JOINT_WEIGHTS
-    convergence_threshold: float = 0.003
+    convergence_threshold: float = 0.002
     convergence_k: int = 3
     planner_time: float = 1.0
     max_plans: int = 12
@@ -307,6 +307,7 @@ class Explorer:
         cfg = self.cfg
         t_start = time.perf_counter()
         conv = Convergence(cfg.convergence_threshold, cfg.convergence_k)
+        completion_seed = int(self.rng.integers(2**31))
         self.robot.reset_palm_pose(start_pose)
         first_mode = "finger-grazing" if self.mode == ADAPTIVE else self.mode
         cloud = TactileCloud()
@@ -345,7 +346,11 @@ class Explorer:
                 stop = "no-contact"
                 break
             t = time.perf_counter()
-            belief = self.completer.complete(cloud, cfg.n_points, cfg.n_samples, self.rng)
+            # The same sampling noise for every belief of the episode: the change between
+            # consecutive beliefs then comes from new contacts, not from resampling.
+            belief = self.completer.complete(
+                cloud, cfg.n_points, cfg.n_samples, np.random.default_rng(completion_seed)
+            )
             row["time_completion_s"] = time.perf_counter() - t
             if self.gt is not None:
                 row["chamfer_mm"] = 1000.0 * chamfer_distance(belief.points, self.gt)
