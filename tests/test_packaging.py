@@ -100,6 +100,9 @@ def test_wheel_ships_plugins_under_own_name(fresh_env):
     _, wheel, _ = fresh_env
     names = zipfile.ZipFile(wheel).namelist()
     assert any(n.startswith("tactilekit_plugins/planners/ompl.py") for n in names)
+    weights = ROOT / "plugins/completers/spvd/weights/spvd-primitives.safetensors"
+    if weights.exists():  # the trained model ships inside the wheel
+        assert "tactilekit_plugins/completers/spvd/weights/spvd-primitives.safetensors" in names
     assert not any(n.startswith("plugins/") for n in names)
     ep = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(ep).decode()

@@ -335,3 +335,16 @@ def test_synthetic_source_gives_ordered_contacts_and_a_surface():
     assert len(cloud) >= 1 and gt.shape == (512, 3) and gt_n.shape == (512, 3)
     assert np.all(np.diff(cloud.interaction) >= 0)
     assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1.0)
+
+
+def test_shipped_default_model_loads_and_completes():
+    from tactilekit_plugins.completers.spvd.completer import DEFAULT_CHECKPOINT
+
+    if not DEFAULT_CHECKPOINT.is_file():
+        pytest.skip("no shipped weights in this checkout")
+    from tactilekit.plugins import create
+    from tactilekit.testing import check_completer
+
+    completer = create("completer", "spvd")
+    assert completer.train_step > 1000 and completer.steps == 20
+    check_completer(completer, n_points=256)
