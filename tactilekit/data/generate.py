@@ -165,7 +165,7 @@ def generate(
     """Generate (or resume) the dataset in ``root``; returns the final manifest counts."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    cfg_dict = _jsonable(asdict(cfg))
+    cfg_dict = _plain(asdict(cfg))
     old = _existing(root, cfg_dict, seed)
     done: dict[str, dict[str, int]] = dict(old.get("counts", {}).get("shards", {}))
     shards = cfg.shards()
@@ -231,11 +231,12 @@ def read_counts(root: Path) -> dict[str, Any]:
     }
 
 
-def _jsonable(d: Any) -> Any:
+def _plain(d: Any) -> Any:
+    """Tuples as lists, as they come back from JSON: configs then compare equal."""
     if isinstance(d, dict):
-        return {k: _jsonable(v) for k, v in d.items()}
+        return {k: _plain(v) for k, v in d.items()}
     if isinstance(d, (list, tuple)):
-        return [_jsonable(v) for v in d]
+        return [_plain(v) for v in d]
     return d
 
 
