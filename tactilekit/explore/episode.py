@@ -356,8 +356,12 @@ class Explorer:
                 row["chamfer_mm"] = 1000.0 * chamfer_distance(belief.points, self.gt)
                 row["chamfer_norm"] = normalized_chamfer(belief.points, self.gt)
                 row["fscore"] = fscore(belief.points, self.gt, 0.005)[0]
-            converged = conv.update(belief.points)
-            row["belief_change_mm"] = 1000.0 * conv.history[-1] if conv.history else None
+            # A touch that measured nothing leaves the belief as it was: that is no
+            # evidence of convergence, so it does not count towards the K beliefs.
+            converged = conv.update(belief.points) if len(frame) else False
+            row["belief_change_mm"] = (
+                1000.0 * conv.history[-1] if conv.history and len(frame) else None
+            )
             if converged:
                 row["wall_time_s"] = time.perf_counter() - t0
                 rows.append(row)
