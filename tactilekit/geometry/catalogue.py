@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from tactilekit.errors import InputError, UnknownNameError
-from tactilekit.geometry.poses import rotation
+from tactilekit.geometry.poses import quat_to_matrix, rotation
 from tactilekit.geometry.shapes import Box, Cylinder, Ellipsoid, MeshShape, Shape, Sphere
 
 __all__ = [
@@ -173,13 +173,8 @@ def get_object(name: str) -> Shape:
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:
     # a normalised Gaussian 4-vector is a uniformly random unit quaternion (x, y, z, w)
     q = rng.normal(size=4)
-    x, y, z, w = q / np.linalg.norm(q)
     T = np.eye(4)
-    T[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ]
+    T[:3, :3] = quat_to_matrix(q / np.linalg.norm(q))
     return T
 
 

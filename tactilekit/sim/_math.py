@@ -4,34 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry.poses import quat_to_matrix
 
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices of unit quaternions.
-
-    Parameters
-    ----------
-    q : (..., 4) float64
-        (x, y, z, w), as pybullet and scipy write them.
-
-    Returns
-    -------
-    R : (..., 3, 3) float64
-    """
-    q = np.asarray(q, np.float64)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-    R = np.empty((*q.shape[:-1], 3, 3))
-    R[..., 0, 0] = 1 - 2 * (yy + zz)
-    R[..., 0, 1] = 2 * (xy - wz)
-    R[..., 0, 2] = 2 * (xz + wy)
-    R[..., 1, 0] = 2 * (xy + wz)
-    R[..., 1, 1] = 1 - 2 * (xx + zz)
-    R[..., 1, 2] = 2 * (yz - wx)
-    R[..., 2, 0] = 2 * (xz - wy)
-    R[..., 2, 1] = 2 * (yz + wx)
-    R[..., 2, 2] = 1 - 2 * (xx + yy)
-    return R
+__all__ = ["axis_angle_matrix", "matrix_to_quat", "pose_matrix", "quat_to_matrix", "rotation_about"]
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
