@@ -51,7 +51,6 @@ def touch(
     shape = load_object(object_, units=units)
     grip = create("gripper", gripper)
     contact_mode = create("contact_mode", mode)
-    contact_mode.check(grip)
     try:
         d = np.array([float(v) for v in direction.split(",")])
         assert d.shape == (3,)
