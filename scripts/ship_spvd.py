@@ -1,11 +1,15 @@
 """Copy a trained SPVD checkpoint to the shipped default, with the sampler settings chosen.
 
 .venv/bin/python scripts/ship_spvd.py runs/spvd-primitives/model.safetensors --steps 10
+.venv/bin/python scripts/ship_spvd.py shipped --prior superquadric --prior-t 200
+
+``shipped`` re-ships the current default with new sampler settings (weights unchanged).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 
 from tactilekit_plugins.completers.spvd.checkpoint import load_checkpoint, save_checkpoint
 from tactilekit_plugins.completers.spvd.completer import DEFAULT_CHECKPOINT
@@ -14,10 +18,19 @@ from tactilekit_plugins.completers.spvd.completer import DEFAULT_CHECKPOINT
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint")
-    ap.add_argument("--steps", type=int, default=10, help="default DDIM steps")
+    ap.add_argument("--steps", type=int, help="default DDIM steps")
+    ap.add_argument("--eta", type=float, help="default DDIM eta")
+    ap.add_argument("--prior", help="completer whose prediction seeds sampling ('none': noise)")
+    ap.add_argument("--prior-t", type=int, help="diffusion step the prior is noised to")
     args = ap.parse_args()
-    ck = load_checkpoint(args.checkpoint)
-    sampler = {**ck.sampler, "steps": args.steps}
+    source = DEFAULT_CHECKPOINT if args.checkpoint == "shipped" else args.checkpoint
+    ck = load_checkpoint(source)
+    chosen = {"steps": args.steps, "eta": args.eta, "prior": args.prior, "prior_t": args.prior_t}
+    sampler = {**ck.sampler, **{k: v for k, v in chosen.items() if v is not None}}
+    if args.checkpoint == "shipped":
+        extra = json.loads(ck.metadata.get("extra", "{}"))
+    else:
+        extra = {"source": str(args.checkpoint), "dataset": "data/primitives"}
     out = save_checkpoint(
         DEFAULT_CHECKPOINT,
         ck.model,
@@ -25,7 +38,7 @@ def main() -> None:
         scale=ck.scale,
         step=ck.step,
         sampler=sampler,
-        extra={"source": str(args.checkpoint), "dataset": "data/primitives"},
+        extra=extra,
     )
     print(f"{out}: step {ck.step}, sampler {sampler}")
 

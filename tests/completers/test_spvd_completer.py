@@ -163,6 +163,27 @@ def test_bad_sampler_settings_are_input_errors(tiny_ckpt):
         SPVDCompleter(tiny_ckpt, eta=2.0)
     with pytest.raises(InputError, match="device"):
         SPVDCompleter(tiny_ckpt, device="not-a-device")
+    with pytest.raises(InputError, match="prior_t"):
+        SPVDCompleter(tiny_ckpt, prior="superquadric", prior_t=1000)
+    with pytest.raises(InputError, match="own prior"):
+        SPVDCompleter(tiny_ckpt, prior="spvd")
+
+
+def test_a_prior_seeds_the_diffusion_and_stays_close_at_a_low_step(tiny_ckpt):
+    from tactilekit.geometry.metrics import chamfer_distance
+
+    cloud = sphere_patch_cloud()
+    sq = create("completer", "superquadric").complete(cloud, 512, rng=np.random.default_rng(0))
+    rng = np.random.default_rng
+    plain = SPVDCompleter(tiny_ckpt, prior="none").complete(cloud, 512, rng=rng(0))
+    seeded = SPVDCompleter(tiny_ckpt, prior="superquadric", prior_t=5)
+    belief = seeded.complete(cloud, 512, n_samples=2, rng=rng(0))
+    assert belief.info["prior"] == "superquadric" and belief.samples.shape == (2, 512, 3)
+    # Random weights: from noise the output is nowhere near the shape, from the prior
+    # at step 5 it is the prior give or take the noise of that step.
+    size = np.ptp(sq.points, axis=0).max()
+    assert chamfer_distance(belief.points, sq.points) < 0.1 * size
+    assert chamfer_distance(plain.points, sq.points) > 0.2 * size
 
 
 def test_checkpoint_round_trip(tmp_path):

@@ -242,3 +242,25 @@ def test_training_loss_is_zero_for_the_true_noise():
 
     loss = training_loss(cheat, sched, x0, torch.Generator().manual_seed(0))
     assert float(loss) < 1e-6 and seen["t"].shape == (2,)
+
+
+def test_ddim_from_a_guess_starts_at_t_start_near_the_guess():
+    sched = Schedule()
+    guess = torch.randn(2, 64, 3)
+    seen = []
+
+    def zero(x, t):  # a denoiser that sees no noise: the sample stays where it starts
+        seen.append(int(t[0]))
+        return torch.zeros_like(x)
+
+    out = ddim_sample(zero, sched, (2, 64, 3), steps=4, x_start=guess, t_start=100)
+    assert seen[0] == 100 and seen[-1] == 0 and len(seen) == 4
+    ab = float(sched.alphas_cumprod[100])
+    # x_t = sqrt(ab) guess + sqrt(1 - ab) noise and eps = 0 everywhere: x0 = x_t / sqrt(ab)
+    err = (out - guess).std() / ((1 - ab) / ab) ** 0.5
+    assert 0.8 < float(err) < 1.2
+    with pytest.raises(ValueError, match="t_start"):
+        ddim_sample(zero, sched, (2, 64, 3), x_start=guess)
+    with pytest.raises(ValueError, match="shape"):
+        ddim_sample(zero, sched, (1, 64, 3), x_start=guess, t_start=10)
+    assert ddim_timesteps(1000, 5, start=200) == [200, 150, 100, 50, 0]

@@ -20,6 +20,8 @@ from .preprocess import check_cloud, estimate_normals, normalization
 DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-primitives.safetensors"
 #: DDIM steps when neither the caller nor the checkpoint says (see docs/completion.md).
 DEFAULT_STEPS = 10
+#: Where a prior's prediction enters the diffusion when the checkpoint does not say.
+DEFAULT_PRIOR_T = 200
 #: Contacts beyond this many are subsampled: their voxel means change little, the cost does.
 MAX_CONTACTS = 4096
 MAX_POINTS = 100_000
@@ -63,6 +65,13 @@ class SPVDCompleter(Completer):
         ``"cpu"``, ``"cuda"``, ...; None picks CUDA when available.
     eta : float, optional
         DDIM eta (0 deterministic, 1 DDPM-like); defaults to the checkpoint's, else 0.
+    prior : str, optional
+        Name of a completer plugin whose prediction seeds the diffusion (SDEdit): its
+        samples are noised to step ``prior_t`` and denoised from there, instead of
+        starting from pure noise at T. Defaults to the checkpoint's choice; ``"none"``
+        starts from noise.
+    prior_t : int, optional
+        The diffusion step the prior is noised to (0..T-1); larger trusts it less.
 
     Raises
     ------
@@ -78,6 +87,8 @@ class SPVDCompleter(Completer):
         steps: int | None = None,
         device: str | None = None,
         eta: float | None = None,
+        prior: str | None = None,
+        prior_t: int | None = None,
     ):
         torch = import_torch()
 
@@ -119,6 +130,21 @@ class SPVDCompleter(Completer):
         if not 0.0 <= eta <= 1.0:
             raise InputError(f"DDIM eta must be in [0, 1], got {eta}")
         self.eta = eta
+        prior = ck.sampler.get("prior") if prior is None else prior
+        self.prior_name = None if prior in (None, "", "none") else str(prior)
+        t_prior = ck.sampler.get("prior_t", DEFAULT_PRIOR_T) if prior_t is None else prior_t
+        if not isinstance(t_prior, (int, np.integer)) or not 0 <= t_prior < self.schedule.T:
+            raise InputError(
+                f"prior_t must be an integer in 0..{self.schedule.T - 1}, got {t_prior!r}"
+            )
+        self.prior_t = int(t_prior)
+        self.prior: Completer | None = None
+        if self.prior_name is not None:
+            if self.prior_name == self.name:
+                raise InputError("spvd cannot be its own prior")
+            from tactilekit.plugins import create
+
+            self.prior = create("completer", self.prior_name)
 
     def complete(
         self,
@@ -177,6 +203,14 @@ class SPVDCompleter(Completer):
         cb = torch.arange(n_samples, device=dev).repeat_interleave(m)
         generator = torch.Generator().manual_seed(seed)
         model = self.model
+        x_start, prior_time = None, 0.0
+        if self.prior is not None:
+            tp = time.perf_counter()
+            pb = self.prior.complete(cloud, n_points, n_samples, rng=np.random.default_rng(seed))
+            init = pb.samples if pb.samples is not None else pb.points[None]
+            init = np.broadcast_to(init, (n_samples, n_points, 3))
+            x_start = torch.as_tensor((init - mean) / scale, dtype=torch.float32, device=dev)
+            prior_time = time.perf_counter() - tp
 
         def denoise(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             return model(x, t, cp, cn, cb)
@@ -192,6 +226,8 @@ class SPVDCompleter(Completer):
                 generator=generator,
                 device=dev,
                 clip_x0=self.clip_x0,
+                x_start=x_start,
+                t_start=self.prior_t if x_start is not None else None,
             )
         t2 = time.perf_counter()
         samples = x.double().cpu().numpy() * scale + mean
@@ -205,6 +241,9 @@ class SPVDCompleter(Completer):
             "device": str(dev),
             "steps": self.steps,
             "eta": self.eta,
+            "prior": self.prior_name,
+            "prior_t": self.prior_t if self.prior_name else None,
+            "prior_time_s": prior_time,
             "n_samples": n_samples,
             "n_contacts": int(m),
             "normalization": {
@@ -215,7 +254,7 @@ class SPVDCompleter(Completer):
             },
             "seed": seed,
             "time_s": t3 - t0,
-            "sampling_time_s": t2 - t1,
+            "sampling_time_s": t2 - t1 - prior_time,
             "time_per_step_s": (t2 - t1) / self.steps,
         }
         return Belief(

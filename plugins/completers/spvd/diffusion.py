@@ -73,16 +73,17 @@ def training_loss(
     return torch.mean((pred - noise) ** 2)
 
 
-def ddim_timesteps(T: int, steps: int) -> list[int]:
-    """Evenly spaced steps from T-1 down to 0 (both ends included, no repeats).
+def ddim_timesteps(T: int, steps: int, start: int | None = None) -> list[int]:
+    """Evenly spaced steps from ``start`` (default T-1) down to 0 (both ends, no repeats).
 
     Starting at T-1 matters with few steps: a "leading" grid that starts lower would
     begin from noise the model never saw at that level.
     """
-    steps = max(1, min(int(steps), T))
+    first = T - 1 if start is None else max(0, min(int(start), T - 1))
+    steps = max(1, min(int(steps), first + 1))
     if steps == 1:
-        return [T - 1]
-    grid = torch.linspace(T - 1, 0, steps).round().long().tolist()
+        return [first]
+    grid = torch.linspace(first, 0, steps).round().long().tolist()
     out: list[int] = []
     for t in grid:
         if not out or t < out[-1]:
@@ -101,6 +102,8 @@ def ddim_sample(
     device: torch.device | str = "cpu",
     clip_x0: float | None = None,
     noise_clamp: float = 3.0,
+    x_start: Tensor | None = None,
+    t_start: int | None = None,
 ) -> Tensor:
     """Sample point clouds with DDIM.
 
@@ -122,6 +125,12 @@ def ddim_sample(
         diffusers does); keeps an untrained or unsure model's output bounded.
     noise_clamp : float
         The initial noise is clamped to +-noise_clamp (SPVD's choice).
+    x_start : (B, N, 3) tensor, optional
+        A first guess of x0 (SDEdit, Meng et al. 2022): it is noised to ``t_start`` and
+        the ``steps`` steps run from there down to 0, so the sample keeps the guess's
+        coarse shape and the model redraws the detail. None starts from pure noise.
+    t_start : int, optional
+        The step the guess is noised to; required with ``x_start``.
 
     Returns
     -------
@@ -132,7 +141,16 @@ def ddim_sample(
     # samples were asked for (a single draw of (B, N, 3) would not be a prefix).
     x = torch.stack([torch.randn(shape[1:], generator=generator) for _ in range(shape[0])])
     x = x.clamp_(-noise_clamp, noise_clamp).to(device, torch.float32)
-    ts = ddim_timesteps(schedule.T, steps)
+    if x_start is not None:
+        if t_start is None:
+            raise ValueError("x_start needs t_start")
+        if tuple(x_start.shape) != tuple(shape):
+            raise ValueError(f"x_start has shape {tuple(x_start.shape)}, expected {shape}")
+        ts = ddim_timesteps(schedule.T, steps, start=t_start)
+        ab0 = float(ab_all[ts[0]])
+        x = ab0**0.5 * x_start.to(device, torch.float32) + (1.0 - ab0) ** 0.5 * x
+    else:
+        ts = ddim_timesteps(schedule.T, steps)
     for i, t in enumerate(ts):
         ab = float(ab_all[t])
         ab_prev = float(ab_all[ts[i + 1]]) if i + 1 < len(ts) else 1.0
