@@ -291,6 +291,9 @@ class PlanningProblem:
         Seconds the planner may spend.
     resolution : float
         Largest joint-space step (rad, max-norm) between two checked states.
+    seed : int, optional
+        Seeds a sampling planner, so that the same query gives the same path (as long as
+        it is solved within the time limit); None leaves it random.
     """
 
     joint_names: tuple[str, ...]
@@ -301,6 +304,7 @@ class PlanningProblem:
     is_valid: Callable[[np.ndarray], np.ndarray]
     time_limit: float = 1.0
     resolution: float = 0.01
+    seed: int | None = None
 
 
 @dataclass

@@ -19,10 +19,29 @@ from tactilekit.planning import first_invalid, time_parametrize
 PLANNERS = ("RRTConnect", "RRT", "RRTstar", "PRM", "PRMstar", "KPIECE1", "BKPIECE1", "LBKPIECE1")
 
 
+#: Shortcut tries of the path simplification (each checks one straight segment).
+SHORTCUTS = 24
+
+
 def _quiet() -> None:
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_WARN)
+
+
+def _seed(seed: int) -> None:
+    """Reseed the generator OMPL draws every new RNG's seed from.
+
+    Each plan builds a fresh SimpleSetup and planner, so their RNGs take the next seeds
+    of that generator: reseeding it first makes the query reproducible. OMPL logs an
+    error when the seed changes after the first RNG exists; that is expected here.
+    """
+    from ompl import util as ou
+
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(seed) % (2**32 - 1) + 1)  # 0 would mean "random"
+    ou.setLogLevel(level)
 
 
 class OMPLPlanner(Planner):
@@ -59,6 +78,8 @@ class OMPLPlanner(Planner):
             if first_invalid(problem, np.asarray(q)[None]) is not None:
                 return PlanResult(None, f"{what}-invalid", time.perf_counter() - t0)
 
+        if problem.seed is not None:
+            _seed(problem.seed)  # before anything of this query creates an RNG
         space = ob.RealVectorStateSpace(j)
         bounds = ob.RealVectorBounds(j)
         for i in range(j):
@@ -93,9 +114,15 @@ class OMPLPlanner(Planner):
             if not (solved and ss.haveExactSolutionPath()):
                 status = "timeout"
                 continue
+            raw = ss.getSolutionPath()
             if self.simplify:
-                ss.simplifySolution(max(0.0, problem.time_limit - (time.perf_counter() - t0)))
-            states = ss.getSolutionPath().getStates()
+                # A fixed number of shortcut tries, not a deadline: a time-bounded
+                # simplification would make the path (and so the episode) depend on the
+                # machine's speed; simplifyMax costs seconds of Python validity checks.
+                ps = og.PathSimplifier(si)
+                ps.reduceVertices(raw, SHORTCUTS, SHORTCUTS)
+                ps.collapseCloseVertices(raw, SHORTCUTS, SHORTCUTS)
+            states = raw.getStates()
             path = np.array([[s[i] for i in range(j)] for s in states])
             if first_invalid(problem, path) is None:
                 traj = time_parametrize(problem.joint_names, path)

@@ -81,3 +81,21 @@ def test_first_invalid_respects_limits():
     )
     assert first_invalid(problem, np.array([[0.0], [2.0]])) is not None
     assert first_invalid(problem, np.array([[0.0], [0.9]])) is None
+
+
+def test_ompl_with_a_seed_gives_the_same_path_and_another_seed_another():
+    start, goal = -np.ones(6), np.ones(6)
+    valid = sphere_obstacle(np.zeros(6), 1.0)
+    planner = create("planner", "ompl")
+
+    def path(seed):
+        problem = PlanningProblem(
+            NAMES, LO, HI, start, goal, valid, time_limit=5.0, resolution=0.02, seed=seed
+        )
+        res = planner.plan(problem)
+        assert res.ok, res.status
+        return res.trajectory.positions
+
+    a, b, c = path(7), path(8), path(7)
+    np.testing.assert_array_equal(a, c)
+    assert a.shape != b.shape or not np.array_equal(a, b)
