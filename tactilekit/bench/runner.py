@@ -7,6 +7,7 @@ trial gives the same result whichever executor, worker or order runs it.
 from __future__ import annotations
 
 import hashlib
+import os
 import time
 import traceback
 from collections.abc import Callable, Iterable
@@ -112,6 +113,18 @@ def run_trial(trial: Trial, cfg: BenchConfig) -> dict[str, Any]:
     return {**base, "status": "ok", **summary}
 
 
+def _init_worker(threads: int) -> None:
+    """Give each pool worker its share of the cores: N workers x all-core torch thread
+    pools oversubscribe a small machine and every trial slows down."""
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    try:
+        import torch
+    except ImportError:  # torch is only needed by some completers
+        return
+    torch.set_num_threads(threads)
+
+
 def _check(cfg: BenchConfig) -> None:
     from ..explore.episode import ADAPTIVE
     from ..geometry.catalogue import object_names
@@ -170,7 +183,10 @@ def run_benchmark(
         for t in todo:
             record(run_trial(t, cfg))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        with ProcessPoolExecutor(
+            max_workers=workers, initializer=_init_worker, initargs=(threads,)
+        ) as pool:
             futures = {pool.submit(run_trial, t, cfg): t for t in todo}
             try:
                 for fut in as_completed(futures):

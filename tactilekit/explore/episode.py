@@ -54,10 +54,15 @@ class ExploreConfig:
     joint_weights: tuple[float, ...] = DEFAULT_JOINT_WEIGHTS
     convergence_threshold: float = 0.002
     convergence_k: int = 3
-    planner_time: float = 1.0
-    max_plans: int = 12
+    # RRTConnect finds a feasible arm path in well under 0.5 s; a query it has not
+    # solved by then is usually blocked, and each such time-out costs the whole limit.
+    planner_time: float = 0.5
+    max_plans: int = 6
     arm: bool = True
     retreat: float = 0.05
+    # A touch that measured nothing is evidence of free space where the belief put
+    # surface: candidates aiming within this distance of its target get no gain.
+    miss_radius: float = 0.02
     start_direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
     start_yaw: float = 0.0
 
@@ -176,6 +181,7 @@ class Explorer:
         self.on_interaction = on_interaction
         self.weights = np.asarray(config.joint_weights, float)
         self.clock = 0.0
+        self.missed: list[np.ndarray] = []
 
     # -- the decision step -------------------------------------------------------------
     def decide(self, belief: Belief, cloud: TactileCloud) -> tuple[Decision, Candidates]:
@@ -185,6 +191,9 @@ class Explorer:
         cand = sample_candidates(belief, cloud.points, self.rng, cfg.candidates)
         if cfg.policy == "spread" and belief.samples is not None and len(cand):
             cand.ig = _spread_gain(belief, cand, cfg.candidates.sigma)
+        if self.missed and len(cand):
+            d = np.linalg.norm(cand.targets[:, None] - np.asarray(self.missed)[None], axis=2)
+            cand.ig = np.where(d.min(axis=1) < cfg.miss_radius, 0.0, cand.ig)
         times["candidates"] = time.perf_counter() - t
         if not len(cand):
             return Decision(None, None, 0.0, 0.0, 0.0, 0, 0, 0, times, "covered"), cand
@@ -212,6 +221,8 @@ class Explorer:
         idx = np.flatnonzero(ok)
         if len(idx):
             idx = idx[self.robot.is_valid(q[idx])]
+        if len(idx):
+            idx = idx[self._approach_clear(cand.poses[idx], q[idx])]
         times["validity"] = time.perf_counter() - t
         n_ik = int(ok.sum())
         if not len(idx):
@@ -223,8 +234,12 @@ class Explorer:
         bound_sorted = np.sort(bound)[::-1]
         t = time.perf_counter()
         best: tuple[float, int, Trajectory, float] | None = None
+        failures: dict[str, int] = {}
         planned = 0
         seen_goals: list[np.ndarray] = []
+        # Plans draw their seeds from their own stream: how many were planned does not
+        # shift the episode's other random choices.
+        plan_seeds = np.random.default_rng(int(self.rng.integers(2**63)))
         for k, i in enumerate(order):
             if best is not None and bound_sorted[k] <= best[0]:
                 break  # no remaining candidate can beat the best planned one
@@ -233,8 +248,6 @@ class Explorer:
             if any(np.abs(q[i] - g).max() < 1e-3 for g in seen_goals):
                 continue
             seen_goals.append(q[i])
-            if not self._approach_clear(cand.poses[i], q[i]):
-                continue
             problem = PlanningProblem(
                 joint_names=world.arm.joint_names,
                 lower=world.kin.lower,
@@ -243,10 +256,12 @@ class Explorer:
                 goal=q[i],
                 is_valid=self.robot.is_valid,
                 time_limit=cfg.planner_time,
+                seed=int(plan_seeds.integers(2**31)),
             )
             res = self.planner.plan(problem)
             planned += 1
             if not res.ok:
+                failures[res.status] = failures.get(res.status, 0) + 1
                 continue
             cost = res.trajectory.motion_cost(self.weights)
             score = float(cand.ig[i] - cost)
@@ -254,22 +269,38 @@ class Explorer:
                 best = (score, int(i), res.trajectory, cost)
         times["planning"] = time.perf_counter() - t
         if best is None:
+            why = ", ".join(f"{k} x{v}" for k, v in sorted(failures.items()))
             return Decision(
-                None, None, 0.0, 0.0, 0.0, len(cand), n_ik, planned, times, "planning-failed"
+                None,
+                None,
+                0.0,
+                0.0,
+                0.0,
+                len(cand),
+                n_ik,
+                planned,
+                times,
+                f"planning-failed ({why})" if why else "planning-failed",
             ), cand
         score, i, traj, cost = best
         return Decision(
             cand.poses[i], traj, score, float(cand.ig[i]), cost, len(cand), n_ik, planned, times
         ), cand
 
-    def _approach_clear(self, pose: np.ndarray, q_start: np.ndarray) -> bool:
-        """Whether the arm can reach the predicted surface from ``pose`` without hitting
-        the table or the object's support (the object itself may be touched)."""
+    def _approach_clear(self, poses: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+        """Which candidates the arm can carry on from to the predicted surface without
+        hitting the table or the object's support (the object itself may be touched).
+
+        ``poses`` (k, 4, 4), ``q_start`` (k, 6): one batched IK and validity check.
+        """
         world = self.robot.world
-        end = pose.copy()
-        end[:3, 3] += self.cfg.candidates.standoff * pose[:3, 2]
-        q_end, ok = world.kin.ik(end[None], seed=q_start)
-        return bool(ok[0] and world.is_valid(q_end, hand_object=False)[0])
+        end = poses.copy()
+        end[:, :3, 3] += self.cfg.candidates.standoff * poses[:, :3, 2]
+        q_end, ok = world.kin.ik(end, seed=q_start)
+        clear = np.zeros(len(poses), bool)
+        if ok.any():
+            clear[ok] = world.is_valid(q_end[ok], hand_object=False)
+        return clear
 
     # -- the loop ---------------------------------------------------------------------
     def _touch(self, index: int, mode_name: str) -> tuple[TactileCloud, dict[str, Any]]:
@@ -288,13 +319,18 @@ class Explorer:
             "duration_s": inter.duration,
         }
 
-    def _retreat(self) -> None:
-        """Back off along the palm normal so planning starts out of contact."""
-        n = self.robot.palm_pose()[:3, 2]
-        self.robot.move_keeping_contact(-self.cfg.retreat * n, keep_palm_contact=False)
-        self.robot.take_readings()
-        traj = self.robot.take_trajectory()
-        self.clock += traj.duration
+    def _retreat(self, tries: int = 4) -> None:
+        """Back off along the palm normal so planning starts out of contact; again (up to
+        ``tries`` times) while the arm is still in collision, else every plan would fail
+        on its start state."""
+        world = self.robot.world
+        for _ in range(tries):
+            n = self.robot.palm_pose()[:3, 2]
+            self.robot.move_keeping_contact(-self.cfg.retreat * n, keep_palm_contact=False)
+            self.robot.take_readings()
+            self.clock += self.robot.take_trajectory().duration
+            if world.arm is None or world.is_valid(world.arm_q[None])[0]:
+                return
 
     def run(self, start_pose: np.ndarray) -> EpisodeResult:
         from ..geometry.metrics import (
@@ -319,6 +355,8 @@ class Explorer:
         for index in range(cfg.max_interactions):
             t0 = time.perf_counter()
             frame, info = self._touch(index, next_mode)
+            if not len(frame) and decision is not None:
+                self.missed.append(pose[:3, 3] + cfg.candidates.standoff * pose[:3, 2])
             cloud = cloud.concat(frame)
             row: dict[str, Any] = {
                 "interaction": index,
