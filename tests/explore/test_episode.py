@@ -108,3 +108,50 @@ def test_spread_policy_uses_samples(policy):
         ExploreConfig(max_interactions=2, arm=False, policy=policy, **FAST),
     )
     assert res.config["n_samples"] >= 2 and res.n_interactions == 2
+
+
+def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
+    from types import SimpleNamespace
+
+    from tactilekit.explore.episode import Explorer
+    from tactilekit.types import TactileCloud
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(2000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    belief = Belief(0.03 * u, u)
+    touched = 0.03 * u[u[:, 0] > 0.5]
+    n = len(touched)
+    cloud = TactileCloud(
+        points=touched,
+        normals=u[u[:, 0] > 0.5],
+        pressure=np.ones(n),
+        sensor_ids=np.zeros(n, np.int32),
+        taxel_ids=np.zeros(n, np.int32),
+        interaction=np.zeros(n, np.int32),
+        time=np.zeros(n),
+    )
+    cfg = ExploreConfig()
+    floating = SimpleNamespace(world=SimpleNamespace(arm=None))
+    ex = Explorer(floating, None, None, {}, "palm-rolling", cfg, np.random.default_rng(1))
+
+    def target(decision):
+        return decision.pose[:3, 3] + cfg.candidates.standoff * decision.pose[:3, 2]
+
+    first, _ = ex.decide(belief, cloud)
+    ex.missed.append(target(first))
+    ex.rng = np.random.default_rng(1)  # the same candidates again
+    second, cand = ex.decide(belief, cloud)
+    assert np.linalg.norm(target(second) - target(first)) > cfg.miss_radius
+    near = np.linalg.norm(cand.targets - target(first), axis=1) < cfg.miss_radius
+    assert near.any() and (cand.ig[near] == 0).all() and (cand.ig[~near] > 0).any()
+
+
+def test_same_seed_same_episode_with_the_arm_and_ompl():
+    spec = EpisodeSpec(object="ball-small", mode="grasp", completer="superquadric", seed=2)
+    cfg = dict(max_interactions=3, **FAST)
+    a = run_episode(spec, ExploreConfig(**cfg))[0]
+    b = run_episode(spec, ExploreConfig(**cfg))[0]
+    assert [r["contacts"] for r in a.interactions] == [r["contacts"] for r in b.interactions]
+    assert a.interactions[-1].get("motion_cost") == b.interactions[-1].get("motion_cost")
+    np.testing.assert_allclose(a.belief.points, b.belief.points)
