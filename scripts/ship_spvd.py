@@ -27,10 +27,10 @@ def main() -> None:
     ck = load_checkpoint(source)
     chosen = {"steps": args.steps, "eta": args.eta, "prior": args.prior, "prior_t": args.prior_t}
     sampler = {**ck.sampler, **{k: v for k, v in chosen.items() if v is not None}}
-    if args.checkpoint == "shipped":
-        extra = json.loads(ck.metadata.get("extra", "{}"))
-    else:
-        extra = {"source": str(args.checkpoint), "dataset": "data/primitives"}
+    # The training record (time, options, data) travels with the weights.
+    extra = json.loads(ck.metadata.get("extra", "{}"))
+    if args.checkpoint != "shipped":
+        extra["source"] = str(args.checkpoint)
     out = save_checkpoint(
         DEFAULT_CHECKPOINT,
         ck.model,

@@ -13,6 +13,20 @@ from .data import TactileDataset
 from .interfaces import Completer
 
 
+def sample_order(dataset: TactileDataset, limit: int | None = None) -> np.ndarray:
+    """Indices of the samples an evaluation of at most ``limit`` samples uses.
+
+    A limited evaluation still covers every truncation level and spreads over the
+    records (and so the categories), instead of taking the first records.
+    """
+    n = len(dataset) if limit is None else min(limit, len(dataset))
+    if n == len(dataset):
+        return np.arange(n)
+    levels = len(dataset.truncations)
+    k = np.arange(n)
+    return ((k * len(dataset.records)) // n) * levels + k % levels
+
+
 def evaluate_completer(
     completer: Completer,
     dataset: TactileDataset,
@@ -26,15 +40,7 @@ def evaluate_completer(
     """One row per (record, truncation) sample: Chamfer (mm, normalised), F-score, time."""
     from .geometry.metrics import chamfer_distance, fscore, normalized_chamfer
 
-    n = len(dataset) if limit is None else min(limit, len(dataset))
-    if n == len(dataset):
-        order = np.arange(n)
-    else:
-        # A limited evaluation still covers every truncation level and spreads over the
-        # records (and so the categories), instead of taking the first records.
-        levels = len(dataset.truncations)
-        k = np.arange(n)
-        order = ((k * len(dataset.records)) // n) * levels + k % levels
+    order = sample_order(dataset, limit)
     rows = []
     for k, i in enumerate(order):
         cloud, rec, level = dataset.sample(int(i))
@@ -58,7 +64,7 @@ def evaluate_completer(
             }
         )
         if progress:
-            progress(k + 1, n)
+            progress(k + 1, len(order))
     return rows
 
 

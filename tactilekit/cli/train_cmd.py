@@ -21,6 +21,18 @@ def train(
     max_time_min: float = typer.Option(
         None, "--max-time-min", help="Stop (saving) after this many minutes."
     ),
+    init: Path = typer.Option(
+        None, "--init", help="Fine-tune: start from this checkpoint's weights."
+    ),
+    t_max: int = typer.Option(
+        None,
+        "--t-max",
+        min=0,
+        help="Train on diffusion steps 0..T_MAX only (for sampling from a prior).",
+    ),
+    prior: str = typer.Option(
+        None, "--prior", help="Prior completer written into the checkpoint's sampler."
+    ),
     resume: bool = typer.Option(
         True, "--resume/--restart", help="Continue from OUT/last.safetensors if it is there."
     ),
@@ -42,7 +54,11 @@ def train(
     if steps is None and epochs is None:
         epochs = 20.0
     ui = UI(json=json_, quiet=quiet, debug=debug)
-    opts = TrainOptions(max_time=None if max_time_min is None else 60.0 * max_time_min)
+    opts = TrainOptions(
+        max_time=None if max_time_min is None else 60.0 * max_time_min,
+        t_max=t_max,
+        sampler_prior=prior,
+    )
     with Progress(
         "[progress.description]{task.description}",
         BarColumn(),
@@ -73,6 +89,7 @@ def train(
             resume=resume,
             progress=on_step,
             options=opts,
+            init=init,
         )
     summary = {
         "step": result.step,

@@ -369,3 +369,20 @@ def test_shipped_default_model_loads_and_completes():
     completer = create("completer", "spvd")
     assert completer.train_step > 1000 and completer.steps == 20
     check_completer(completer, n_points=256)
+
+
+def test_fine_tuning_starts_from_the_given_weights_and_keeps_to_t_max(tmp_path, tiny_ckpt):
+    src = SyntheticSource()
+    opts = TrainOptions(t_max=50, sampler_prior="gpis", **QUICK)
+    start = load_checkpoint(tiny_ckpt).model.state_dict()
+    res = train(src, tmp_path / "ft", steps=2, batch_size=2, options=opts, init=tiny_ckpt)
+    ck = load_checkpoint(res.model_path)
+    assert ck.config.to_json() == TINY.to_json() and ck.step == 2
+    # Two small steps from the given weights stay near them (a fresh init would not).
+    for k, v in ck.model.state_dict().items():
+        assert torch.allclose(v, start[k], atol=0.05), k
+    assert ck.sampler["prior"] == "gpis" and ck.sampler["prior_t"] == 50
+    moved = [not torch.equal(v, start[k]) for k, v in ck.model.state_dict().items()]
+    assert any(moved)
+    with pytest.raises(CheckpointError):
+        train(src, tmp_path / "bad", steps=1, options=opts, init=tmp_path / "missing.safetensors")

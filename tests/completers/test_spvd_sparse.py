@@ -264,3 +264,18 @@ def test_ddim_from_a_guess_starts_at_t_start_near_the_guess():
     with pytest.raises(ValueError, match="shape"):
         ddim_sample(zero, sched, (1, 64, 3), x_start=guess, t_start=10)
     assert ddim_timesteps(1000, 5, start=200) == [200, 150, 100, 50, 0]
+
+
+def test_training_loss_keeps_to_t_max():
+    sched = Schedule()
+    seen = []
+
+    def record(xt, t):
+        seen.append(t)
+        return torch.zeros_like(xt)
+
+    g = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        training_loss(record, sched, torch.randn(8, 10, 3), g, t_max=10)
+    t = torch.cat(seen)
+    assert int(t.max()) <= 10 and int(t.min()) >= 0 and len(set(t.tolist())) > 5

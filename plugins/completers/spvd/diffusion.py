@@ -50,6 +50,7 @@ def training_loss(
     schedule: Schedule,
     x0: Tensor,
     generator: torch.Generator | None = None,
+    t_max: int | None = None,
 ) -> Tensor:
     """DDPM loss: MSE between the true and the predicted noise at uniform random t.
 
@@ -61,13 +62,17 @@ def training_loss(
         Clean targets (normalised).
     generator : torch.Generator, optional
         Source of t and of the noise (CPU generator; values are moved to x0's device).
+    t_max : int, optional
+        Draw t from 0..t_max only: fine-tuning for sampling that starts from a prior
+        noised to at most that step.
 
     Returns
     -------
     loss : () float32
     """
     b = x0.shape[0]
-    t = torch.randint(0, schedule.T, (b,), generator=generator).to(x0.device)
+    hi = schedule.T if t_max is None else max(1, min(int(t_max) + 1, schedule.T))
+    t = torch.randint(0, hi, (b,), generator=generator).to(x0.device)
     noise = torch.randn(x0.shape, generator=generator).to(x0.device, x0.dtype)
     pred = denoise(schedule.q_sample(x0, t, noise), t)
     return torch.mean((pred - noise) ** 2)

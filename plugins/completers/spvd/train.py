@@ -74,6 +74,12 @@ class TrainOptions:
         ``torch.set_num_threads`` for this process.
     sampler_steps, sampler_eta, clip_x0 : int, float, float
         Sampler defaults written into the checkpoint for the completer.
+    t_max : int, optional
+        Train on diffusion steps 0..t_max only (and validate there): for a model that
+        samples from a prior noised to at most that step.
+    sampler_prior : str, optional
+        Prior completer written into the checkpoint's sampler defaults (with ``t_max`` as
+        its step).
     """
 
     n_points: int = 2048
@@ -97,6 +103,8 @@ class TrainOptions:
     sampler_steps: int = 10
     sampler_eta: float = 0.0
     clip_x0: float = 8.0
+    t_max: int | None = None
+    sampler_prior: str | None = None
 
 
 @dataclass
@@ -247,6 +255,7 @@ def train(
     log_file: str | Path | None = None,
     config: Any = None,
     options: TrainOptions | None = None,
+    init: str | Path | None = None,
 ) -> TrainResult:
     """Train (or continue training) an SPVD completion model.
 
@@ -275,6 +284,10 @@ def train(
         Architecture of a new run (default :class:`SPVDConfig`); a resumed run keeps
         its own and refuses a different one.
     options : TrainOptions, optional
+    init : path, optional
+        Start a new run from the weights of this checkpoint (fine-tuning): its
+        architecture and normalisation; the optimiser starts afresh. Ignored when the
+        run resumes from its own ``last.safetensors``.
 
     Returns
     -------
@@ -334,6 +347,14 @@ def train(
         extra = json.loads(ck.metadata.get("extra", "{}"))
         prior_time = float(extra.get("train_time", 0.0))
         opts.lam, opts.scale = ck.lam, ck.scale
+    elif init is not None:
+        ck = load_checkpoint(init, device=device)
+        if config is not None and config.to_json() != ck.config.to_json():
+            raise CheckpointError(f"{init} holds another architecture than the one asked for")
+        model = ck.model
+        opts.lam, opts.scale = ck.lam, ck.scale
+        # The time already spent on these weights counts towards the model's training.
+        prior_time = float(json.loads(ck.metadata.get("extra", "{}")).get("train_time", 0.0))
     else:
         with torch.random.fork_rng(devices=[]):  # the initial weights follow the seed
             torch.manual_seed(seed)
@@ -356,7 +377,8 @@ def train(
         exs = [
             _draw(vsrc, int(vrng.integers(len(vsrc))), vrng, opts) for _ in range(opts.val_samples)
         ]
-        vt = torch.linspace(0, schedule.T - 1, len(exs)).long()
+        t_hi = schedule.T - 1 if opts.t_max is None else min(opts.t_max, schedule.T - 1)
+        vt = torch.linspace(0, t_hi, len(exs)).long()
         vn = torch.randn(
             (len(exs), opts.n_points, 3), generator=torch.Generator().manual_seed(seed)
         )
@@ -382,11 +404,15 @@ def train(
         "lr": lr,
         "total_steps": total,
         "options": {k: v for k, v in asdict(opts).items() if k != "device"},
+        "init": None if init is None else str(init),
         "data": str(dataset_root)
         if isinstance(dataset_root, (str, Path))
         else type(source).__name__,
     }
     sampler = {"steps": opts.sampler_steps, "eta": opts.sampler_eta, "clip_x0": opts.clip_x0}
+    if opts.sampler_prior is not None:
+        sampler["prior"] = opts.sampler_prior
+        sampler["prior_t"] = opts.t_max if opts.t_max is not None else 200
     history: list[dict[str, Any]] = []
 
     def save(step: int) -> None:
@@ -429,7 +455,7 @@ def train(
         def denoise(x, t, cp=cp, cn=cn, cb=cb):
             return model(x, t, cp, cn, cb)
 
-        loss = training_loss(denoise, schedule, x0, generator=gen)
+        loss = training_loss(denoise, schedule, x0, generator=gen, t_max=opts.t_max)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         gnorm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), opts.grad_clip))
