@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -106,6 +107,70 @@ def headline(agg: dict[str, Any]) -> dict[str, float | None]:
     return out
 
 
+PARTS = ("completion", "candidates", "ik", "validity", "planning")
+
+
+def timing(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-trial wall time and the decision step over every interaction of every trial.
+
+    The decision step of interaction i is what chose its touch: the completion after
+    interaction i-1 plus candidates, IK, validity and planning (the timings a row carries
+    belong to the decision that led to it).
+    """
+    trial_s = [r["wall_time_s"] for r in results if "wall_time_s" in r]
+    parts: dict[str, list[float]] = {p: [] for p in PARTS}
+    decision = []
+    for r in results:
+        rows = r.get("per_interaction", [])
+        for prev, row in itertools.pairwise(rows):
+            if "time_planning_s" not in row and "time_ik_s" not in row:
+                continue  # a floating gripper, or no decision was made
+            d = prev.get("time_completion_s", 0.0)
+            for p in PARTS[1:]:
+                if f"time_{p}_s" in row:
+                    parts[p].append(row[f"time_{p}_s"])
+                    d += row[f"time_{p}_s"]
+            parts["completion"].append(prev.get("time_completion_s", 0.0))
+            decision.append(d)
+
+    def stats(v: list[float]) -> dict[str, float] | None:
+        if not v:
+            return None
+        a = np.asarray(v, float)
+        return {
+            "median": float(np.median(a)),
+            "mean": float(a.mean()),
+            "p95": float(np.percentile(a, 95)),
+            "max": float(a.max()),
+            "n": len(a),
+        }
+
+    return {
+        "trial_s": stats(trial_s),
+        "trial_total_s": float(np.sum(trial_s)) if trial_s else None,
+        "decision_s": stats(decision),
+        "parts_s": {p: stats(v) for p, v in parts.items() if v},
+    }
+
+
+def episode_stats(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per arm: trials, share converged, stop reasons, share of touches that sensed nothing."""
+    acc: dict[str, dict[str, Any]] = {}
+    for r in results:
+        a = acc.setdefault(_arm(r), {"trials": 0, "converged": 0, "touches": 0, "empty": 0})
+        a["trials"] += 1
+        a["converged"] += bool(r.get("converged"))
+        reason = str(r.get("stop_reason", "?")).split(" (")[0]
+        a.setdefault("stop_reasons", {})[reason] = a.get("stop_reasons", {}).get(reason, 0) + 1
+        rows = r.get("per_interaction", [])
+        a["touches"] += len(rows)
+        a["empty"] += sum(1 for x in rows if not x.get("contacts"))
+    for a in acc.values():
+        a["converged_pct"] = 100.0 * a["converged"] / max(a["trials"], 1)
+        a["empty_touch_pct"] = 100.0 * a["empty"] / max(a["touches"], 1)
+    return acc
+
+
 def figures(results: list[dict[str, Any]], agg: dict[str, Any], arms: list[str], out: Path):
     """Fig. 6 (a)-(d): Chamfer, interactions, contact volume per mode; Chamfer vs time."""
     import matplotlib
@@ -191,8 +256,32 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
         f"| accuracy improvement (Chamfer) | {_pct(head['accuracy_improvement_pct'])}"
         f" | {PAPER['accuracy_improvement_pct']} % |",
         "",
-        f"time per trial: median {np.median(times):.1f} s" if times else "",
     ]
+    stats = episode_stats(ok)
+    md += [
+        "| arm | trials | converged | stop reasons | touches that sensed nothing |",
+        "|---|---|---|---|---|",
+    ]
+    for a in arms:
+        e = stats[a]
+        reasons = ", ".join(f"{k} {v}" for k, v in sorted(e["stop_reasons"].items()))
+        md.append(
+            f"| {SHORT.get(a, a)} | {e['trials']} | {e['converged_pct']:.0f} % | {reasons} |"
+            f" {e['empty_touch_pct']:.0f} % |"
+        )
+    tm = timing(ok)
+    if tm["trial_s"]:
+        t = tm["trial_s"]
+        md += [
+            "",
+            f"Time per trial: median {t['median']:.1f} s, mean {t['mean']:.1f} s, max"
+            f" {t['max']:.1f} s; {tm['trial_total_s'] / 60:.1f} min of trial time in all.",
+        ]
+    if tm["decision_s"]:
+        md += ["", "| decision step part | median | p95 | max |", "|---|---|---|---|"]
+        for p, v in [*tm["parts_s"].items(), ("**decision step**", tm["decision_s"])]:
+            md.append(f"| {p} | {v['median']:.2f} s | {v['p95']:.2f} s | {v['max']:.2f} s |")
+    md.append("")
     (out / "report.md").write_text("\n".join(md) + "\n")
     return {
         "trials": len(ok),
@@ -203,6 +292,8 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
         "figures": [str(p) for p in pics],
         "report": str(out / "report.md"),
         "median_trial_s": float(np.median(times)) if times else None,
+        "episodes": stats,
+        "timing": tm,
     }
 
 

@@ -143,3 +143,36 @@ def test_ray_executor_gives_the_local_results(tmp_path):
         read_store(tmp_path / "ray.jsonl").results,
     )
     assert a["key"] == b["key"] and a["final_chamfer_mm"] == pytest.approx(b["final_chamfer_mm"])
+
+
+def test_timing_and_episode_stats_read_the_rows_as_the_loop_writes_them():
+    from tactilekit.bench.report import episode_stats, timing
+
+    def row(i, contacts, completion, **parts):
+        return {
+            "interaction": i,
+            "contacts": contacts,
+            "time_completion_s": completion,
+            **{f"time_{k}_s": v for k, v in parts.items()},
+        }
+
+    trial = {"key": "k", "trial": {"mode": "palm-rolling"}, "wall_time_s": 10.0}
+    a = dict(trial, converged=True, stop_reason="converged")
+    a["per_interaction"] = [
+        row(0, 5, 1.0),
+        row(1, 0, 0.5, candidates=0.1, ik=0.2, validity=0.3, planning=2.0),
+        row(2, 7, 0.5, candidates=0.1, ik=0.2, validity=0.3, planning=4.0),
+    ]
+    b = dict(trial, converged=False, stop_reason="planning-failed (timeout x6)")
+    b["per_interaction"] = [row(0, 3, 1.0)]
+    tm = timing([a, b])
+    # Decisions: completion of the touch before + the parts of the next row.
+    assert tm["decision_s"]["n"] == 2
+    assert tm["decision_s"]["max"] == pytest.approx(0.5 + 0.1 + 0.2 + 0.3 + 4.0)
+    assert tm["decision_s"]["median"] == pytest.approx((1.0 + 2.6 + 5.1) / 2)
+    assert tm["parts_s"]["planning"]["median"] == pytest.approx(3.0)
+    assert tm["trial_total_s"] == 20.0
+    st = episode_stats([a, b])["palm-rolling"]
+    assert st["trials"] == 2 and st["converged_pct"] == 50.0
+    assert st["stop_reasons"] == {"converged": 1, "planning-failed": 1}
+    assert st["empty_touch_pct"] == pytest.approx(25.0)
