@@ -22,6 +22,61 @@ PAPER = {
 }
 
 
+#: The paper's Table I (real robot, 5 trials each): object -> (Chamfer GR, FG, PR,
+#: interactions GR, FG, PR, contact volume mm^3 GR, FG, PR). Its Chamfer distances are
+#: unitless (the paper does not state the normalisation).
+PAPER_TABLE = {
+    "ball-small": (0.079, 0.046, 0.048, 6.8, 5.2, 3.2, 52, 263, 472),
+    "ball-big": (0.095, 0.073, 0.088, 10.0, 5.4, 7.0, 114, 174, 404),
+    "ball-dr": (0.047, 0.048, 0.060, 11.0, 6.2, 4.8, 89, 377, 319),
+    "box-small": (0.102, 0.060, 0.042, 13.4, 11.6, 7.2, 65, 417, 137),
+    "box-big": (0.099, 0.090, 0.095, 11.8, 10.6, 11.4, 77, 238, 292),
+    "box-dr": (0.243, 0.062, 0.100, 13.6, 16.6, 10.0, 39, 234, 362),
+    "cylinder-small": (0.084, 0.050, 0.074, 9.6, 4.8, 4.8, 50, 384, 189),
+    "cylinder-big": (0.191, 0.114, 0.125, 12.6, 12.4, 8.4, 80, 242, 200),
+    "cylinder-dr": (0.070, 0.051, 0.059, 12.6, 10.4, 11.4, 65, 426, 283),
+}
+PAPER_MODES = ("grasp-release", "finger-grazing", "palm-rolling")
+
+
+def beside_paper(agg: dict[str, Any]) -> str:
+    """Table I of this run beside the paper's, per object and mode: normalised Chamfer
+    (ours: Chamfer / ground-truth bounding-box diagonal), interactions, contact volume."""
+    metrics = (
+        ("chamfer_norm", 0, "{:.3f}"),
+        ("interactions", 3, "{:.1f}"),
+        ("volume_mm3", 6, "{:.0f}"),
+    )
+    head = ["object"]
+    for label in ("Chamfer", "interactions", "volume mm^3"):
+        head += [f"{label} {SHORT[m]} sim / paper" for m in PAPER_MODES]
+    lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    sums: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for obj, paper in PAPER_TABLE.items():
+        cells = [obj]
+        for key, offset, fmt in metrics:
+            for k, m in enumerate(PAPER_MODES):
+                ours = agg.get(key, {}).get(obj, {}).get(m)
+                if ours is not None:
+                    sums[(key, m)].append(ours)
+                cells.append(
+                    ("-" if ours is None else fmt.format(ours))
+                    + " / "
+                    + fmt.format(paper[offset + k])
+                )
+        lines.append("| " + " | ".join(cells) + " |")
+    cells = ["**mean**"]
+    for key, offset, fmt in metrics:
+        for k, m in enumerate(PAPER_MODES):
+            ours = sums.get((key, m))
+            paper = np.mean([p[offset + k] for p in PAPER_TABLE.values()])
+            cells.append(
+                ("-" if not ours else fmt.format(np.mean(ours))) + " / " + fmt.format(paper)
+            )
+    lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _arm(r: dict[str, Any]) -> str:
     t = r["trial"]
     return t["mode"] if t.get("policy", "coverage") == "coverage" else f"{t['mode']}+{t['policy']}"
@@ -258,6 +313,7 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
         "",
     ]
     stats = episode_stats(ok)
+    md += ["", "Beside the paper's Table I (real robot):", "", beside_paper(agg), ""]
     md += [
         "| arm | trials | converged | stop reasons | touches that sensed nothing |",
         "|---|---|---|---|---|",

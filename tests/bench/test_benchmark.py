@@ -176,3 +176,18 @@ def test_timing_and_episode_stats_read_the_rows_as_the_loop_writes_them():
     assert st["trials"] == 2 and st["converged_pct"] == 50.0
     assert st["stop_reasons"] == {"converged": 1, "planning-failed": 1}
     assert st["empty_touch_pct"] == pytest.approx(25.0)
+
+
+def test_beside_paper_puts_our_means_next_to_table_one():
+    from tactilekit.bench.report import beside_paper
+
+    agg = {
+        "chamfer_norm": {"ball-small": {"palm-rolling": 0.0312}},
+        "interactions": {"ball-small": {"palm-rolling": 4.0}},
+        "volume_mm3": {"ball-small": {"palm-rolling": 200.0}},
+    }
+    lines = beside_paper(agg).splitlines()
+    ball = next(line for line in lines if line.startswith("| ball-small"))
+    assert "0.031 / 0.048" in ball and "4.0 / 3.2" in ball and "200 / 472" in ball
+    assert "- / 0.079" in ball  # no grasp-release trials here
+    assert lines[-1].startswith("| **mean** |") and "0.031 / 0.077" in lines[-1]
