@@ -4,7 +4,8 @@ On the test split of a ``tactilekit generate`` dataset, the mean Chamfer distanc
 overall and at the sparse end (truncation >= 50 %), and the time per completion, for:
 
 - the prior alone (``superquadric`` by default);
-- spvd from pure noise at T (the paper's sampler) with ``--noise-steps`` DDIM steps;
+- spvd from pure noise at T (the paper's sampler) with ``--noise-steps`` DDIM steps
+  (0 leaves it out);
 - spvd from the prior noised to each ``--prior-t`` step, with ``--prior-steps`` steps.
 
 The samples spread over the records and all truncation levels, as ``eval-completion
@@ -40,17 +41,20 @@ def main() -> None:
     ap.add_argument("--prior-t", type=int, nargs="+", default=[100, 200, 300, 500])
     ap.add_argument("--prior-steps", type=int, default=10)
     ap.add_argument("--noise-steps", type=int, default=20)
+    ap.add_argument("--checkpoint", help="spvd weights (default: the shipped ones)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
     ds = TactileDataset(args.data, split="test")
     arms = {args.prior: create("completer", args.prior)}
-    arms[f"spvd noise@T {args.noise_steps} steps"] = create(
-        "completer", "spvd", prior="none", steps=args.noise_steps
-    )
+    ck = {"checkpoint": args.checkpoint} if args.checkpoint else {}
+    if args.noise_steps > 0:
+        arms[f"spvd noise@T {args.noise_steps} steps"] = create(
+            "completer", "spvd", prior="none", steps=args.noise_steps, **ck
+        )
     for t in args.prior_t:
         arms[f"spvd {args.prior}@{t} {args.prior_steps} steps"] = create(
-            "completer", "spvd", prior=args.prior, prior_t=t, steps=args.prior_steps
+            "completer", "spvd", prior=args.prior, prior_t=t, steps=args.prior_steps, **ck
         )
     chamfer: dict[str, list[float]] = {a: [] for a in arms}
     seconds: dict[str, list[float]] = {a: [] for a in arms}
