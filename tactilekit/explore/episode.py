@@ -25,7 +25,7 @@ local curvature at the target.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -332,7 +332,50 @@ class Explorer:
             if world.arm is None or world.is_valid(world.arm_q[None])[0]:
                 return
 
-    def run(self, start_pose: np.ndarray) -> EpisodeResult:
+    def _go_to(self, pose: np.ndarray) -> bool:
+        """Move the palm to a new start pose: planned with the arm, at once without one.
+
+        Returns False when the pose has no valid IK solution or no plan reaches it.
+        """
+        world = self.robot.world
+        if world.arm is None:
+            self.robot.reset_palm_pose(pose)
+            return True
+        q0 = world.arm_q.copy()
+        q, ok = world.kin.ik(pose[None], seed=q0)
+        goals = q[ok & world.is_valid(q)] if ok.any() else q[:0]
+        if not len(goals):
+            cand = world.kin.ik_candidates(pose, num_retries=64)
+            goals = cand[world.is_valid(cand)] if len(cand) else cand
+        if not len(goals):
+            return False
+        goal = goals[int(np.argmin(np.abs(goals - q0).max(axis=1)))]
+        res = self.planner.plan(
+            PlanningProblem(
+                joint_names=world.arm.joint_names,
+                lower=world.kin.lower,
+                upper=world.kin.upper,
+                start=q0,
+                goal=goal,
+                is_valid=self.robot.is_valid,
+                time_limit=self.cfg.planner_time,
+                seed=int(self.rng.integers(2**31)),
+            )
+        )
+        if not res.ok:
+            return False
+        self.robot.execute(res.trajectory)
+        self.robot.take_readings()
+        self.robot.take_trajectory()
+        self.clock += res.trajectory.duration
+        return True
+
+    def run(
+        self, start_pose: np.ndarray, fallback_poses: Sequence[np.ndarray] = ()
+    ) -> EpisodeResult:
+        """Explore from ``start_pose``; while the contacts are too few to complete (a first
+        touch that grazed one or two taxels), touch again from the next of
+        ``fallback_poses``."""
         from ..geometry.metrics import (
             chamfer_distance,
             contact_volume,
@@ -351,6 +394,7 @@ class Explorer:
         belief: Belief | None = None
         stop, next_mode = "max-interactions", first_mode
         pose = start_pose
+        fallbacks = [np.asarray(p, np.float64) for p in fallback_poses]
         decision: Decision | None = None
         for index in range(cfg.max_interactions):
             t0 = time.perf_counter()
@@ -377,18 +421,35 @@ class Explorer:
                         **{f"time_{k}_s": v for k, v in decision.times.items()},
                     }
                 )
-            if not len(cloud):
+            t = time.perf_counter()
+            try:
+                if not len(cloud):
+                    raise InputError("nothing touched")
+                # The same sampling noise for every belief of the episode: the change
+                # between consecutive beliefs then comes from new contacts, not from
+                # resampling.
+                belief = self.completer.complete(
+                    cloud, cfg.n_points, cfg.n_samples, np.random.default_rng(completion_seed)
+                )
+            except InputError as exc:
+                if belief is not None:
+                    raise  # a cloud that could be completed before still can
+                # Too few contacts to complete: no belief to choose a touch from, so
+                # start over from another initial pose.
+                row["completion_error"] = str(exc)
                 row["wall_time_s"] = time.perf_counter() - t0
                 rows.append(row)
                 self._emit(row, pose, frame, None, cloud, None)
-                stop = "no-contact"
-                break
-            t = time.perf_counter()
-            # The same sampling noise for every belief of the episode: the change between
-            # consecutive beliefs then comes from new contacts, not from resampling.
-            belief = self.completer.complete(
-                cloud, cfg.n_points, cfg.n_samples, np.random.default_rng(completion_seed)
-            )
+                stop = "no-contact" if not len(cloud) else "too-few-contacts"
+                if self.robot.world.arm is not None:
+                    self._retreat()
+                while fallbacks and not self._go_to(fallbacks[0]):
+                    fallbacks.pop(0)
+                if not fallbacks or index == cfg.max_interactions - 1:
+                    break
+                pose = fallbacks.pop(0)
+                stop = "max-interactions"
+                continue
             row["time_completion_s"] = time.perf_counter() - t
             if self.gt is not None:
                 row["chamfer_mm"] = 1000.0 * chamfer_distance(belief.points, self.gt)

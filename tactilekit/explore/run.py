@@ -80,7 +80,12 @@ def run_episode(
         explorer = Explorer(
             robot, completer, planner, modes, mode, config, rng, gt, recorder, on_interaction
         )
-        result = explorer.run(_start_pose(placed, spec.trial))
+        # The other initial poses of the protocol, in order, for a first touch that
+        # gathers too little to complete.
+        others = [_start_pose(placed, k) for k in range(1, 5) if k != spec.trial % 5]
+        if spec.trial % 5:
+            others.insert(0, _start_pose(placed, 0))
+        result = explorer.run(_start_pose(placed, spec.trial), others)
     finally:
         if recorder is not None:
             recorder.close()

@@ -155,3 +155,13 @@ def test_same_seed_same_episode_with_the_arm_and_ompl():
     assert [r["contacts"] for r in a.interactions] == [r["contacts"] for r in b.interactions]
     assert a.interactions[-1].get("motion_cost") == b.interactions[-1].get("motion_cost")
     np.testing.assert_allclose(a.belief.points, b.belief.points)
+
+
+def test_a_first_touch_too_thin_to_complete_starts_over_from_the_next_pose():
+    # From above, the grasp closes on box-big's 90 mm top with one or two taxels only.
+    spec = EpisodeSpec(object="box-big", mode="grasp", completer="superquadric", trial=0)
+    res, summary = run_episode(spec, ExploreConfig(max_interactions=3, **FAST))
+    first, second = res.interactions[:2]
+    assert "completion_error" in first and first["total_contacts"] < 3
+    assert "chamfer_mm" in second and second["total_contacts"] >= 3
+    assert summary["final_chamfer_mm"] is not None and res.stop_reason != "too-few-contacts"
