@@ -331,6 +331,34 @@ class Explorer:
             self.clock += self.robot.take_trajectory().duration
             if world.arm is None or world.is_valid(world.arm_q[None])[0]:
                 return
+        self._escape()
+
+    def _escape(self, radii: Sequence[float] = (0.02, 0.05, 0.1, 0.2, 0.4)) -> bool:
+        """Jog the arm out of a collision that backing off did not clear.
+
+        A planner cannot start inside an obstacle (every query would fail on its start
+        state, and the episode would end there): sample joint configurations in growing
+        boxes around the current one and move straight to the nearest valid one, as an
+        operator jogging the arm would. Returns whether the arm is free now.
+        """
+        from ..planning import time_parametrize
+
+        world = self.robot.world
+        q0 = world.arm_q.copy()
+        rng = np.random.default_rng(int(self.rng.integers(2**63)))
+        for r in radii:
+            q = np.clip(q0 + rng.uniform(-r, r, (64, len(q0))), world.kin.lower, world.kin.upper)
+            ok = world.is_valid(q)
+            if ok.any():
+                free = q[ok]
+                goal = free[int(np.argmin(np.abs(free - q0).max(axis=1)))]
+                traj = time_parametrize(world.arm.joint_names, np.stack([q0, goal]))
+                self.robot.execute(traj)
+                self.robot.take_readings()
+                self.robot.take_trajectory()
+                self.clock += traj.duration
+                return True
+        return False
 
     def _go_to(self, pose: np.ndarray) -> bool:
         """Move the palm to a new start pose: planned with the arm, at once without one.

@@ -165,3 +165,30 @@ def test_a_first_touch_too_thin_to_complete_starts_over_from_the_next_pose():
     assert "completion_error" in first and first["total_contacts"] < 3
     assert "chamfer_mm" in second and second["total_contacts"] >= 3
     assert summary["final_chamfer_mm"] is not None and res.stop_reason != "too-few-contacts"
+
+
+def test_an_arm_stuck_in_the_object_is_jogged_free():
+    from tactilekit.explore.episode import Explorer
+    from tactilekit.geometry.catalogue import load_object
+    from tactilekit.plugins import create
+    from tactilekit.sim.scene import facing_pose, make_robot
+
+    robot = make_robot(load_object("box-small"), create("gripper", "inspire"), arm=True)
+    try:
+        world = robot.world
+        shape = world.shape
+        # The bounding sphere is 52 mm from the centre, the top face 30 mm: the palm
+        # ends 13 mm inside the box.
+        pose = facing_pose(shape, np.array([0.0, 0.0, 1.0]), standoff=-0.035)
+        q, ok = world.kin.ik(pose[None], seed=world.arm_q)
+        assert ok[0]
+        world.set_arm(q[0])
+        assert not world.is_valid(world.arm_q[None])[0]
+        ex = Explorer(
+            robot, None, None, {}, "palm-rolling", ExploreConfig(), np.random.default_rng(0)
+        )
+        assert ex._escape()
+        assert world.is_valid(world.arm_q[None])[0]
+        assert np.abs(world.arm_q - q[0]).max() <= 0.4  # a jog, not a new pose
+    finally:
+        robot.world.close()
