@@ -77,6 +77,12 @@ def beside_paper(agg: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def short(arm: str) -> str:
+    """``palm-rolling+spread`` -> ``PR+spread``: the paper's abbreviations for the modes."""
+    mode, _, policy = arm.partition("+")
+    return SHORT.get(mode, mode) + (f"+{policy}" if policy else "")
+
+
 def _arm(r: dict[str, Any]) -> str:
     t = r["trial"]
     return t["mode"] if t.get("policy", "coverage") == "coverage" else f"{t['mode']}+{t['policy']}"
@@ -113,7 +119,7 @@ def table_markdown(agg: dict[str, Any], arms: list[str]) -> str:
     ]
     head = (
         "| object | "
-        + " | ".join(f"{label} {SHORT.get(a, a)}" for _, label, _ in metrics for a in arms)
+        + " | ".join(f"{label} {short(a)}" for _, label, _ in metrics for a in arms)
         + " |"
     )
     lines = [head, "|---" * (1 + len(metrics) * len(arms)) + "|"]
@@ -244,7 +250,7 @@ def figures(results: list[dict[str, Any]], agg: dict[str, Any], arms: list[str],
         fig, ax = plt.subplots(figsize=(5, 3.6))
         vals = [[table[o][a] for o in table if a in table[o]] for a in arms]
         ax.bar(
-            [SHORT.get(a, a) for a in arms],
+            [short(a) for a in arms],
             [np.mean(v) if v else 0 for v in vals],
             yerr=[np.std(v) if v else 0 for v in vals],
             capsize=4,
@@ -269,7 +275,7 @@ def figures(results: list[dict[str, Any]], agg: dict[str, Any], arms: list[str],
         n = max(len(c) for c in curves)
         # A converged episode keeps its last belief: carry it forward to the end.
         filled = np.array([[c[min(i, len(c) - 1)] or np.nan for i in range(n)] for c in curves])
-        ax.plot(np.arange(n), np.nanmean(filled, axis=0), "o-", ms=3, label=SHORT.get(a, a))
+        ax.plot(np.arange(n), np.nanmean(filled, axis=0), "o-", ms=3, label=short(a))
     ax.set_xlabel("interaction")
     ax.set_ylabel("Chamfer distance (mm)")
     ax.legend()
@@ -322,7 +328,7 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
         e = stats[a]
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(e["stop_reasons"].items()))
         md.append(
-            f"| {SHORT.get(a, a)} | {e['trials']} | {e['converged_pct']:.0f} % | {reasons} |"
+            f"| {short(a)} | {e['trials']} | {e['converged_pct']:.0f} % | {reasons} |"
             f" {e['empty_touch_pct']:.0f} % |"
         )
     tm = timing(ok)

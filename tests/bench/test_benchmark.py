@@ -191,3 +191,10 @@ def test_beside_paper_puts_our_means_next_to_table_one():
     assert "0.031 / 0.048" in ball and "4.0 / 3.2" in ball and "200 / 472" in ball
     assert "- / 0.079" in ball  # no grasp-release trials here
     assert lines[-1].startswith("| **mean** |") and "0.031 / 0.077" in lines[-1]
+
+
+def test_arm_labels_use_the_papers_abbreviations():
+    from tactilekit.bench.report import short
+
+    assert short("grasp-release") == "GR" and short("adaptive") == "AD"
+    assert short("palm-rolling+spread") == "PR+spread" and short("my-mode") == "my-mode"
