@@ -367,7 +367,9 @@ def test_shipped_default_model_loads_and_completes():
     from tactilekit.testing import check_completer
 
     completer = create("completer", "spvd")
-    assert completer.train_step > 1000 and completer.steps == 20
+    # The shipped sampler: 10 DDIM steps from the superquadric fit noised to t = 200.
+    assert completer.train_step > 1000 and completer.steps == 10
+    assert completer.prior_name == "superquadric" and completer.prior_t == 200
     check_completer(completer, n_points=256)
 
 
