@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import ExecutionError, InputError
 from ..interfaces import Completer, ContactMode, Gripper, Planner, PlanningProblem
 from ..types import Belief, TactileCloud, Trajectory
 from .candidates import CandidateConfig, Candidates, information_gain, sample_candidates
@@ -248,17 +248,7 @@ class Explorer:
             if any(np.abs(q[i] - g).max() < 1e-3 for g in seen_goals):
                 continue
             seen_goals.append(q[i])
-            problem = PlanningProblem(
-                joint_names=world.arm.joint_names,
-                lower=world.kin.lower,
-                upper=world.kin.upper,
-                start=q0,
-                goal=q[i],
-                is_valid=self.robot.is_valid,
-                time_limit=cfg.planner_time,
-                seed=int(plan_seeds.integers(2**31)),
-            )
-            res = self.planner.plan(problem)
+            res = self.planner.plan(self._problem(q0, q[i], int(plan_seeds.integers(2**31))))
             planned += 1
             if not res.ok:
                 failures[res.status] = failures.get(res.status, 0) + 1
@@ -286,6 +276,27 @@ class Explorer:
         return Decision(
             cand.poses[i], traj, score, float(cand.ig[i]), cost, len(cand), n_ik, planned, times
         ), cand
+
+    def _problem(self, start: np.ndarray, goal: np.ndarray, seed: int) -> PlanningProblem:
+        """An arm query from ``start`` to ``goal`` in this episode's world."""
+        world = self.robot.world
+        return PlanningProblem(
+            joint_names=world.arm.joint_names,
+            lower=world.kin.lower,
+            upper=world.kin.upper,
+            start=start,
+            goal=goal,
+            is_valid=self.robot.is_valid,
+            time_limit=self.cfg.planner_time,
+            seed=seed,
+        )
+
+    def _execute(self, trajectory: Trajectory) -> None:
+        """Follow an arm trajectory, keeping the episode clock and dropping its readings."""
+        self.robot.execute(trajectory)
+        self.robot.take_readings()
+        self.robot.take_trajectory()
+        self.clock += trajectory.duration
 
     def _approach_clear(self, poses: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         """Which candidates the arm can carry on from to the predicted surface without
@@ -352,11 +363,7 @@ class Explorer:
             if ok.any():
                 free = q[ok]
                 goal = free[int(np.argmin(np.abs(free - q0).max(axis=1)))]
-                traj = time_parametrize(world.arm.joint_names, np.stack([q0, goal]))
-                self.robot.execute(traj)
-                self.robot.take_readings()
-                self.robot.take_trajectory()
-                self.clock += traj.duration
+                self._execute(time_parametrize(world.arm.joint_names, np.stack([q0, goal])))
                 return True
         return False
 
@@ -369,33 +376,16 @@ class Explorer:
         if world.arm is None:
             self.robot.reset_palm_pose(pose)
             return True
-        q0 = world.arm_q.copy()
-        q, ok = world.kin.ik(pose[None], seed=q0)
-        goals = q[ok & world.is_valid(q)] if ok.any() else q[:0]
-        if not len(goals):
-            cand = world.kin.ik_candidates(pose, num_retries=64)
-            goals = cand[world.is_valid(cand)] if len(cand) else cand
-        if not len(goals):
+        try:
+            goal = self.robot.valid_ik(pose)
+        except ExecutionError:
             return False
-        goal = goals[int(np.argmin(np.abs(goals - q0).max(axis=1)))]
         res = self.planner.plan(
-            PlanningProblem(
-                joint_names=world.arm.joint_names,
-                lower=world.kin.lower,
-                upper=world.kin.upper,
-                start=q0,
-                goal=goal,
-                is_valid=self.robot.is_valid,
-                time_limit=self.cfg.planner_time,
-                seed=int(self.rng.integers(2**31)),
-            )
+            self._problem(world.arm_q.copy(), goal, int(self.rng.integers(2**31)))
         )
         if not res.ok:
             return False
-        self.robot.execute(res.trajectory)
-        self.robot.take_readings()
-        self.robot.take_trajectory()
-        self.clock += res.trajectory.duration
+        self._execute(res.trajectory)
         return True
 
     def run(
@@ -512,10 +502,7 @@ class Explorer:
                 break
             pose = decision.pose
             if decision.trajectory is not None:
-                self.robot.execute(decision.trajectory)
-                self.robot.take_readings()
-                self.robot.take_trajectory()
-                self.clock += decision.trajectory.duration
+                self._execute(decision.trajectory)
             else:
                 self.robot.reset_palm_pose(pose)
             if self.mode == ADAPTIVE:

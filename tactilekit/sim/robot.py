@@ -181,11 +181,15 @@ class SimRobot(Robot):
         if self.world.arm is None:
             self.world.set_hand_base(T @ self._root_in_palm)
             return
+        self.world.set_arm(self.valid_ik(T))
+
+    def valid_ik(self, T: np.ndarray) -> np.ndarray:
+        """Collision-free arm joints (6,) for the palm at ``T : (4, 4)``, nearest the
+        current ones; raises ExecutionError when it is out of reach or only in collision."""
         kin = self.world.kin
         q, ok = kin.ik(T[None], seed=self.world.arm_q)
         if ok[0] and self.world.is_valid(q)[0]:
-            self.world.set_arm(q[0])
-            return
+            return q[0]
         # The seeded branch collides (with the table, the object or itself): look at every
         # branch random starts find and take the valid one nearest the current joints.
         cand = kin.ik_candidates(T, num_retries=64)
@@ -196,7 +200,7 @@ class SimRobot(Robot):
         if not len(valid):
             raise ExecutionError(f"palm pose at {where} m is reachable only in collision")
         near = np.abs(valid - self.world.arm_q).max(axis=1)
-        self.world.set_arm(valid[int(np.argmin(near))])
+        return valid[int(np.argmin(near))]
 
     def set_arm(self, q: np.ndarray) -> None:
         """Put the arm at joints ``q : (6,)`` rad at once (not recorded)."""
