@@ -232,6 +232,11 @@ def _source(data: str | Path | SampleSource, split: str) -> SampleSource | None:
     return data if split == "train" else None
 
 
+def _train_time(ck: Any) -> float:
+    """Seconds of training a checkpoint's weights have had (recorded in its metadata)."""
+    return float(json.loads(ck.metadata.get("extra", "{}")).get("train_time", 0.0))
+
+
 def _draw(source, index: int, rng: np.random.Generator, opts: TrainOptions):
     for attempt in range(20):
         cloud, gt, _ = source.get((index + attempt * 7919) % len(source), rng)
@@ -305,6 +310,7 @@ def train(
     torch = import_torch()  # first: sets OMP_WAIT_POLICY if torch is not loaded yet
 
     from .checkpoint import load_checkpoint, save_checkpoint
+    from .completer import DEFAULT_PRIOR_T
     from .diffusion import Schedule, training_loss
     from .model import SPVDConfig, SPVDUNet
 
@@ -344,8 +350,7 @@ def train(
         model = ck.model
         start = ck.step
         opt_state = ck.optimizer_state
-        extra = json.loads(ck.metadata.get("extra", "{}"))
-        prior_time = float(extra.get("train_time", 0.0))
+        prior_time = _train_time(ck)
         opts.lam, opts.scale = ck.lam, ck.scale
     elif init is not None:
         ck = load_checkpoint(init, device=device)
@@ -354,7 +359,7 @@ def train(
         model = ck.model
         opts.lam, opts.scale = ck.lam, ck.scale
         # The time already spent on these weights counts towards the model's training.
-        prior_time = float(json.loads(ck.metadata.get("extra", "{}")).get("train_time", 0.0))
+        prior_time = _train_time(ck)
     else:
         with torch.random.fork_rng(devices=[]):  # the initial weights follow the seed
             torch.manual_seed(seed)
@@ -412,7 +417,7 @@ def train(
     sampler = {"steps": opts.sampler_steps, "eta": opts.sampler_eta, "clip_x0": opts.clip_x0}
     if opts.sampler_prior is not None:
         sampler["prior"] = opts.sampler_prior
-        sampler["prior_t"] = opts.t_max if opts.t_max is not None else 200
+        sampler["prior_t"] = opts.t_max if opts.t_max is not None else DEFAULT_PRIOR_T
     history: list[dict[str, Any]] = []
 
     def save(step: int) -> None:
