@@ -255,7 +255,7 @@ class SPVDCompleter(Completer):
             "seed": seed,
             "time_s": t3 - t0,
             "sampling_time_s": t2 - t1 - prior_time,
-            "time_per_step_s": (t2 - t1) / self.steps,
+            "time_per_step_s": (t2 - t1 - prior_time) / self.steps,
         }
         return Belief(
             points=first,
