@@ -218,11 +218,13 @@ def episode_stats(results: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per arm: trials, share converged, stop reasons, share of touches that sensed nothing."""
     acc: dict[str, dict[str, Any]] = {}
     for r in results:
-        a = acc.setdefault(_arm(r), {"trials": 0, "converged": 0, "touches": 0, "empty": 0})
+        a = acc.setdefault(
+            _arm(r), {"trials": 0, "converged": 0, "touches": 0, "empty": 0, "stop_reasons": {}}
+        )
         a["trials"] += 1
         a["converged"] += bool(r.get("converged"))
         reason = str(r.get("stop_reason", "?")).split(" (")[0]
-        a.setdefault("stop_reasons", {})[reason] = a.get("stop_reasons", {}).get(reason, 0) + 1
+        a["stop_reasons"][reason] = a["stop_reasons"].get(reason, 0) + 1
         rows = r.get("per_interaction", [])
         a["touches"] += len(rows)
         a["empty"] += sum(1 for x in rows if not x.get("contacts"))
