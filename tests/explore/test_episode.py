@@ -149,7 +149,10 @@ def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
 
 def test_same_seed_same_episode_with_the_arm_and_ompl():
     spec = EpisodeSpec(object="ball-small", mode="grasp", completer="superquadric", seed=2)
-    cfg = dict(max_interactions=3, **FAST)
+    # A seeded query replays exactly unless it hits its time limit, and where that falls
+    # depends on the machine's load (this failed once in a loaded full run at 0.5 s):
+    # give the queries room so only the seed decides.
+    cfg = dict(max_interactions=3, **{**FAST, "planner_time": 5.0})
     a = run_episode(spec, ExploreConfig(**cfg))[0]
     b = run_episode(spec, ExploreConfig(**cfg))[0]
     assert [r["contacts"] for r in a.interactions] == [r["contacts"] for r in b.interactions]
