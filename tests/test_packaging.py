@@ -33,21 +33,15 @@ def fresh_env(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("pkg")
     src = tmp / "src"
     # Build from a copy so the test never writes build/ or egg-info into the checkout.
-    shutil.copytree(
-        ROOT,
-        src,
-        ignore=shutil.ignore_patterns(
-            ".venv",
-            ".git",
-            "build",
-            "dist",
-            "*.egg-info",
-            "__pycache__",
-            "runs",
-            "data",
-            "examples",
-        ),
-    )
+    anywhere = shutil.ignore_patterns(".venv", ".git", "build", "dist", "*.egg-info", "__pycache__")
+    # Top-level work folders only: tactilekit/data/ is a package and must ship.
+    top_level = {"runs", "data", "examples"}
+
+    def ignore(path: str, names: list[str]) -> set[str]:
+        skip = set(anywhere(path, names))
+        return skip | (top_level & set(names) if Path(path) == ROOT else set())
+
+    shutil.copytree(ROOT, src, ignore=ignore)
     _run(
         sys.executable,
         "-m",
@@ -86,8 +80,7 @@ def fresh_env(tmp_path_factory):
 
 
 def _plugins(env_dir, **env):
-    e = {**os.environ, "PYTHONNOUSERSITE": "1", **env}
-    e.pop("PYTHONPATH", None)
+    e = _clean_env(**env)
     out = _run(
         str(env_dir / "bin" / "tactilekit"), "plugins", "list", "--json", env=e, cwd=env_dir
     ).stdout
@@ -123,6 +116,77 @@ def test_wheel_install_lists_builtins(fresh_env):
         cwd=env_dir,
     ).stdout.split()
     assert all(str(env_dir) in w for w in where), where
+
+
+def _clean_env(**env):
+    e = {**os.environ, "PYTHONNOUSERSITE": "1", "OMP_WAIT_POLICY": "PASSIVE", **env}
+    e.pop("PYTHONPATH", None)
+    return e
+
+
+def _source_modules(root: Path, package: str) -> set[str]:
+    """Every importable module under ``root``, named as the wheel installs it."""
+    mods = set()
+    for path in root.rglob("*.py"):
+        rel = path.relative_to(root).with_suffix("")
+        parts = [package, *rel.parts]
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if parts[-1] == "__main__":
+            continue
+        mods.add(".".join(parts))
+    return mods
+
+
+def test_wheel_imports_every_module(fresh_env):
+    """Every source module ships: a directory without __init__.py once fell out of it."""
+    env_dir, _, _ = fresh_env
+    expected = _source_modules(ROOT / "tactilekit", "tactilekit") | _source_modules(
+        ROOT / "plugins", "tactilekit_plugins"
+    )
+    script = (
+        "import importlib, json, sys\n"
+        "bad = {}\n"
+        "for m in json.loads(sys.argv[1]):\n"
+        "    try:\n"
+        "        importlib.import_module(m)\n"
+        "    except Exception as exc:\n"
+        "        bad[m] = f'{type(exc).__name__}: {exc}'\n"
+        "print(json.dumps(bad))\n"
+    )
+    out = _run(
+        str(env_dir / "bin" / "python"),
+        "-c",
+        script,
+        json.dumps(sorted(expected)),
+        env=_clean_env(),
+        cwd=env_dir,
+    ).stdout
+    assert json.loads(out.strip().splitlines()[-1]) == {}
+
+
+def test_wheel_explores_outside_the_checkout(fresh_env, tmp_path):
+    """The README's main job, shortened, from the installed wheel in a foreign directory."""
+    env_dir, _, _ = fresh_env
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    res = _run(
+        str(env_dir / "bin" / "tactilekit"),
+        "explore",
+        "--gripper",
+        "inspire",
+        "--mode",
+        "rolling",
+        "--max-interactions",
+        "2",
+        "--json",
+        env=_clean_env(),
+        cwd=work,
+    )
+    summary = json.loads(res.stdout)
+    assert summary["interactions"] == 2, summary
+    for name in ("episode.mcap", "summary.json", "episode.png"):
+        assert (work / "runs" / "explore" / name).stat().st_size > 0
 
 
 def test_example_plugin_listed_beside_builtins(fresh_env, tmp_path):
