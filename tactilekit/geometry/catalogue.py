@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from tactilekit.errors import InputError, UnknownNameError
-from tactilekit.geometry.poses import quat_to_matrix, rotation
+from tactilekit.geometry.poses import rotation
 from tactilekit.geometry.shapes import Box, Cylinder, Ellipsoid, MeshShape, Shape, Sphere
+from tactilekit.transforms import make_pose, random_rotations
 
 __all__ = [
     "CATEGORIES",
@@ -170,14 +171,6 @@ def get_object(name: str) -> Shape:
     return _build(spec)
 
 
-def _random_rotation(rng: np.random.Generator) -> np.ndarray:
-    # a normalised Gaussian 4-vector is a uniformly random unit quaternion (x, y, z, w)
-    q = rng.normal(size=4)
-    T = np.eye(4)
-    T[:3, :3] = quat_to_matrix(q / np.linalg.norm(q))
-    return T
-
-
 def random_primitive(
     category: str,
     rng: np.random.Generator,
@@ -227,7 +220,7 @@ def random_primitive(
     largest = rng.uniform(lo, hi)
     ext = np.concatenate([[largest], largest * rng.uniform(1 / max_aspect, 1.0, size=2)])
     ext = ext[rng.permutation(3)]
-    tilt = _random_rotation(rng) if rotate else None
+    tilt = make_pose(random_rotations(rng)) if rotate else None
     name = name or f"random-{category}"
     if category == "ball":
         return Ellipsoid(ext / 2, name=name, orientation=tilt)

@@ -1,4 +1,7 @@
-"""4x4 homogeneous poses: checks and the few constructors the geometry code needs."""
+"""4x4 homogeneous poses for the geometry code: a validating check and degree-based
+constructors. The maths lives in :mod:`tactilekit.transforms`; ``transform_points`` and
+``quat_to_matrix`` are re-exported from there for existing importers.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +9,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tactilekit.errors import InputError
+from tactilekit.transforms import axis_rotation, make_pose, quat_to_matrix, transform_points
 
-_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+__all__ = ["check_pose", "quat_to_matrix", "rotation", "transform_points", "translation"]
 
 
 def check_pose(pose: ArrayLike | None, what: str = "pose") -> NDArray:
@@ -55,60 +59,9 @@ def rotation(axis: str | ArrayLike, degrees: float) -> NDArray:
     -------
     pose : (4, 4) float64
     """
-    if isinstance(axis, str):
-        if axis not in _AXES:
-            raise InputError(f"rotation axis must be x, y, z or a vector, got {axis!r}")
-        axis = _AXES[axis]
-    u = np.asarray(axis, dtype=np.float64)
-    norm = np.linalg.norm(u)
-    if u.shape != (3,) or not np.isfinite(norm) or norm == 0:
-        raise InputError(f"rotation axis must be a non-zero 3-vector, got {axis!r}")
-    u = u / norm
-    a = np.deg2rad(degrees)
-    K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
-    T = np.eye(4)
-    T[:3, :3] = np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * (K @ K)
-    return T
+    return axis_rotation(axis, np.deg2rad(degrees))
 
 
 def translation(offset: ArrayLike) -> NDArray:
     """Pose translating by ``offset : (3,) float64`` metres."""
-    T = np.eye(4)
-    T[:3, 3] = np.asarray(offset, dtype=np.float64).reshape(3)
-    return T
-
-
-def transform_points(pose: NDArray, points: ArrayLike) -> NDArray:
-    """Apply ``pose : (4, 4)`` to ``points : (..., 3) float64``; returns the same shape."""
-    p = np.asarray(points, dtype=np.float64)
-    # einsum rather than @, which a multithreaded BLAS makes slow for skinny products
-    return np.einsum("...j,kj->...k", p, pose[:3, :3]) + pose[:3, 3]
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices of unit quaternions.
-
-    Parameters
-    ----------
-    q : (..., 4) float64
-        (x, y, z, w), as pybullet and scipy write them.
-
-    Returns
-    -------
-    R : (..., 3, 3) float64
-    """
-    q = np.asarray(q, np.float64)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-    R = np.empty((*q.shape[:-1], 3, 3))
-    R[..., 0, 0] = 1 - 2 * (yy + zz)
-    R[..., 0, 1] = 2 * (xy - wz)
-    R[..., 0, 2] = 2 * (xz + wy)
-    R[..., 1, 0] = 2 * (xy + wz)
-    R[..., 1, 1] = 1 - 2 * (xx + zz)
-    R[..., 1, 2] = 2 * (yz - wx)
-    R[..., 2, 0] = 2 * (xz - wy)
-    R[..., 2, 1] = 2 * (yz + wx)
-    R[..., 2, 2] = 1 - 2 * (xx + yy)
-    return R
+    return make_pose(t=np.asarray(offset, dtype=np.float64).reshape(3))

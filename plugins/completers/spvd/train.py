@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from tactilekit.errors import CheckpointError, ExecutionError, InputError
+from tactilekit.transforms import random_rotations
 
 from .preprocess import check_cloud, normalization
 from .synthetic import DatasetSource, SampleSource, SyntheticSource
@@ -138,15 +139,6 @@ class TrainResult:
     history: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
 
-def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """A uniformly random rotation matrix (3, 3) float64 (QR of a Gaussian, sign-fixed)."""
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q
-
-
 def make_example(
     cloud: Any,
     gt_points: np.ndarray,
@@ -185,7 +177,7 @@ def make_example(
     pick = rng.choice(len(g), opts.n_points, replace=len(g) < opts.n_points)
     g = g[pick]
     if opts.rotate:
-        r = random_rotation(rng)
+        r = random_rotations(rng)
         pts, nrm, g = pts @ r.T, nrm @ r.T, g @ r.T
     try:
         mean, scale = normalization(pts, opts.lam, opts.scale)
