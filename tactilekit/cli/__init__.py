@@ -20,7 +20,7 @@ from . import (
     touch_cmd,
     train_cmd,
 )
-from .common import EXIT_FAILED, handle_errors
+from .common import EXIT_FAILED, handle_errors, run_app
 
 
 def _version(value: bool) -> None:
@@ -101,11 +101,10 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     app = build_app()
     try:
-        app(args=argv, prog_name="tactilekit", standalone_mode=True)
+        return run_app(app, argv, prog_name="tactilekit")
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else EXIT_FAILED)
-    return 0
 
 
 if __name__ == "__main__":

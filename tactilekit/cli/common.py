@@ -18,6 +18,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 from rich.console import Console
+from rich.text import Text
 
 from ..errors import TactilekitError
 from ..jsonable import jsonable
@@ -49,7 +50,8 @@ class UI:
         self.err = Console(stderr=True, quiet=self.quiet)
 
     def log(self, message: str) -> None:
-        self.err.print(message)
+        # Plain text: a file name or a value like "[nan nan nan]" is not rich markup.
+        self.err.print(message, markup=False, highlight=False)
 
     def result(self, data: Any, render: Callable[[Console], None] | None = None) -> None:
         """Print ``data`` as JSON with --json, else call ``render`` (or print it)."""
@@ -60,13 +62,20 @@ class UI:
             render(self.out)
 
 
+def print_error(message: str) -> None:
+    """``error: message`` on stderr, one line, the message taken as plain text."""
+    line = " ".join(message.split())  # one line, whatever the exception text held
+    text = Text("error: ", style="bold red")
+    text.append(line)
+    Console(stderr=True, soft_wrap=True).print(text, highlight=False)
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn a command's exceptions into one clear line and the right exit code."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         debug = bool(kwargs.get("debug"))
-        err = Console(stderr=True, soft_wrap=True)
         try:
             return fn(*args, **kwargs)
         except (typer.Exit, typer.Abort):
@@ -74,19 +83,47 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         except TactilekitError as exc:
             if debug:
                 traceback.print_exc()
-            err.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True)
+            print_error(str(exc))
             raise typer.Exit(exc.exit_code) from None
         except KeyboardInterrupt:
-            err.print("interrupted; finished results are kept", highlight=False)
+            Console(stderr=True).print(
+                "interrupted; finished results are kept", markup=False, highlight=False
+            )
             raise typer.Exit(EXIT_INTERRUPTED) from None
         except Exception as exc:
             if debug:
                 traceback.print_exc()
             hint = "" if debug else " (run with --debug for the traceback)"
-            err.print(f"[bold red]error:[/] {type(exc).__name__}: {exc}{hint}", highlight=False)
+            print_error(f"{type(exc).__name__}: {exc}{hint}")
             raise typer.Exit(EXIT_FAILED) from None
 
     return wrapper
+
+
+def run_app(app: typer.Typer, argv: list[str] | None, prog_name: str) -> int:
+    """Run ``app`` and return its exit code; usage errors become one ``error:`` line.
+
+    click's own report of a usage error is a usage line and a boxed message with no
+    ``error:`` prefix, which scripts grepping stderr and users skimming it both miss.
+    """
+    from typer._click import exceptions as click_exc  # typer vendors click
+
+    command = typer.main.get_command(app)
+    try:
+        rv = command.main(args=argv, prog_name=prog_name, standalone_mode=False)
+    except click_exc.NoArgsIsHelpError as exc:
+        exc.show()  # the group's help, as for --help
+        return EXIT_USAGE
+    except click_exc.UsageError as exc:
+        where = exc.ctx.command_path if exc.ctx is not None else prog_name
+        print_error(f"{exc.format_message()} (see '{where} --help')")
+        return EXIT_USAGE
+    except click_exc.ClickException as exc:
+        print_error(exc.format_message())
+        return exc.exit_code
+    except (click_exc.Abort, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    return rv if isinstance(rv, int) else EXIT_OK
 
 
 def rng_from_seed(seed: int) -> np.random.Generator:

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
 from .common import UI, Debug, Json, Quiet, handle_errors
 
@@ -30,8 +31,13 @@ def show(
     data["metrics"] = [m for _, m in rec.iter("/metrics")]
 
     def render(console: Console) -> None:
-        state = "complete" if rec.complete else "[yellow]cut off (read up to the last flush)[/]"
-        console.print(f"{path}: {state}, {rec.duration:.2f} s")
+        line = Text(f"{path}: ")
+        if rec.complete:
+            line.append("complete")
+        else:
+            line.append("cut off (read up to the last flush)", style="yellow")
+        line.append(f", {rec.duration:.2f} s")
+        console.print(line, highlight=False)
         table = Table()
         table.add_column("topic")
         table.add_column("schema")
