@@ -1,0 +1,98 @@
+"""The simulator's behaviour, pinned: seeded touches and a seeded floating-hand episode
+give the contacts recorded in ``data/behaviour.npz``.
+
+The fixture was recorded before the simulator was split by concern (issue 10), so a
+refactoring that changes what the robot touches fails here. Regenerate it only for a
+deliberate change of behaviour, and say so in the commit::
+
+    OMP_WAIT_POLICY=PASSIVE .venv/bin/python tests/sim/test_behaviour_fixture.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).parent / "data" / "behaviour.npz"
+SIDE = np.array([-0.7071, 0.0, 0.7071])  # from 45 deg elevation, on the robot's side
+UP = np.array([0.0, 0.0, 1.0])
+
+#: (object, mode, arm, approach direction, yaw about the palm normal)
+TOUCHES = [
+    (obj, mode, False, d, yaw)
+    for obj, d, yaw in (("ball-small", SIDE, np.pi / 2), ("box-small", UP, 0.0))
+    for mode in ("grasp-release", "finger-grazing", "palm-rolling")
+] + [("ball-small", mode, True, UP, 0.0) for mode in ("grasp-release", "palm-rolling")]
+
+
+def _touch(obj: str, mode: str, arm: bool, direction: np.ndarray, yaw: float):
+    from tactilekit.geometry.catalogue import load_object
+    from tactilekit.plugins import create
+    from tactilekit.sim.scene import facing_pose, placed
+    from tactilekit.touch import touch
+
+    shape = load_object(obj)
+    start = facing_pose(placed(shape), direction, 0.04, yaw)
+    res = touch(
+        shape, create("gripper", "inspire"), create("contact_mode", mode), start,
+        np.random.default_rng(7), arm=arm,
+    )  # fmt: skip
+    inter = res.interaction
+    return inter.frame, inter.trajectory.positions
+
+
+def _episode():
+    from tactilekit.explore.episode import ExploreConfig
+    from tactilekit.explore.run import EpisodeSpec, run_episode
+
+    res, _ = run_episode(
+        EpisodeSpec(
+            object="box-small", mode="palm-rolling", completer="superquadric", seed=1, trial=3
+        ),
+        ExploreConfig(max_interactions=4, arm=False, n_points=256),
+    )
+    return res.cloud
+
+
+def _record() -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    for k, case in enumerate(TOUCHES):
+        frame, q = _touch(*case)
+        out[f"touch{k}_points"] = frame.points
+        out[f"touch{k}_normals"] = frame.normals
+        out[f"touch{k}_q"] = q
+    cloud = _episode()
+    out["episode_points"] = cloud.points
+    out["episode_interaction"] = cloud.interaction
+    return out
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    with np.load(DATA) as z:
+        return dict(z)
+
+
+@pytest.mark.parametrize("k", range(len(TOUCHES)), ids=[f"{c[0]}-{c[1]}-arm{c[2]}" for c in TOUCHES])
+def test_a_seeded_touch_gives_the_recorded_contacts(recorded, k):
+    frame, q = _touch(*TOUCHES[k])
+    assert len(frame) > 0
+    np.testing.assert_allclose(frame.points, recorded[f"touch{k}_points"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(frame.normals, recorded[f"touch{k}_normals"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q, recorded[f"touch{k}_q"], rtol=0, atol=1e-9)
+
+
+def test_a_seeded_floating_episode_gives_the_recorded_contacts(recorded):
+    cloud = _episode()
+    assert len(np.unique(cloud.interaction)) >= 3  # the policy's touches found the object
+    np.testing.assert_array_equal(cloud.interaction, recorded["episode_interaction"])
+    np.testing.assert_allclose(cloud.points, recorded["episode_points"], rtol=0, atol=1e-9)
+
+
+if __name__ == "__main__":
+    DATA.parent.mkdir(exist_ok=True)
+    np.savez_compressed(DATA, **_record())
+    with np.load(DATA) as z:
+        print({k: v.shape for k, v in z.items()})
