@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..fileio import input_file
 
 
 @dataclass
@@ -73,15 +74,20 @@ def decode_point_cloud(msg: dict[str, Any]) -> dict[str, np.ndarray]:
     return {f["name"]: table[:, f["offset"] // 4].astype(np.float64) for f in msg["fields"]}
 
 
+#: The bytes every MCAP file starts with.
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
 def read_recording(path: str | Path) -> Recording:
     """Read every message of an MCAP recording (JSON encoded), tolerating truncation."""
-    from mcap.exceptions import McapError
     from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"no such recording: {path}")
+    path = input_file(path, "recording")
+    with open(path, "rb") as f:
+        head = f.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC[: len(head)] or not head:
+        raise InputError(f"{path} is not an MCAP recording: it does not start with MCAP's magic")
     rec = Recording(path)
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
@@ -103,11 +109,8 @@ def read_recording(path: str | Path) -> Recording:
                     rec.metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, (DataEnd, Footer)):
                     rec.complete = True
-        except McapError as exc:
-            if not rec.messages and not channels:
-                raise InputError(f"{path} is not an MCAP recording: {exc}") from None
-        except Exception as exc:
-            # A cut-off file ends mid-record; what came before is intact.
-            if not rec.messages and not channels:
-                raise InputError(f"{path} is not a readable MCAP recording: {exc}") from None
+        except Exception:
+            # The file starts as MCAP, so it is a recording cut off mid-record (a killed
+            # run, even one killed before its first flush): what came before is intact.
+            rec.complete = False
     return rec

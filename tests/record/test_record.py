@@ -73,8 +73,23 @@ def test_not_a_recording(tmp_path):
     bad.write_bytes(b"definitely not mcap" * 10)
     with pytest.raises(InputError, match="not"):
         read_recording(bad)
-    with pytest.raises(InputError, match="no such recording"):
+    with pytest.raises(InputError, match="recording not found"):
         read_recording(tmp_path / "missing.mcap")
+    with pytest.raises(InputError, match="directory"):
+        read_recording(tmp_path)
+    with pytest.raises(InputError, match="device"):
+        read_recording("/dev/zero")  # endless: must be refused, not read
+
+
+@pytest.mark.parametrize("keep", [3, 8, 40])
+def test_cut_before_first_chunk_reads_as_empty_cut_recording(tmp_path, keep):
+    """A run killed before its first flush leaves only MCAP's header: cut, not foreign."""
+    path = tmp_path / "ep.mcap"
+    write_episode(path, interactions=1)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:keep])
+    rec = read_recording(cut)
+    assert not rec.complete and rec.messages == []
 
 
 def test_record_show_cli(tmp_path):
@@ -92,4 +107,4 @@ def test_record_show_cli(tmp_path):
     assert data["complete"] and data["topics"]["/metrics"]["messages"] == 3
     assert [m["interaction"] for m in data["metrics"]] == [0, 1, 2]
     res = CliRunner().invoke(build_app(), ["record", "show", str(tmp_path / "nope.mcap")])
-    assert res.exit_code == 2 and "no such recording" in res.stderr
+    assert res.exit_code == 2 and "recording not found" in res.stderr
