@@ -24,7 +24,6 @@ Shard arrays (``S`` records, ``C`` contacts in all):
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..fileio import atomic_write
 from ..types import TactileCloud
 
 DATASET_SCHEMA_VERSION = 1
@@ -92,9 +92,8 @@ def write_shard(path: str | Path, records: Sequence[MeshRecord]) -> None:
         "modes": np.array([r.modes for r in records]),
         "schema_version": np.array(DATASET_SCHEMA_VERSION),
     }
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+    with atomic_write(path) as f:  # a full disk or a kill leaves no torn shard behind
+        np.savez_compressed(f, **arrays)
 
 
 def _read_shard(path: Path) -> list[MeshRecord]:
@@ -216,7 +215,5 @@ def write_manifest(
         "counts": counts,
         "complete": complete,
     }
-    path = Path(root) / "manifest.json"
-    tmp = path.with_name("manifest.json.tmp")
-    tmp.write_text(json.dumps(manifest, indent=2))
-    os.replace(tmp, path)
+    with atomic_write(Path(root) / "manifest.json") as f:
+        f.write(json.dumps(manifest, indent=2).encode("utf-8"))
