@@ -15,6 +15,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from tactilekit.errors import InputError
+from tactilekit.fileio import input_file
 
 __all__ = ["MAX_EXTENT", "MIN_EXTENT", "SUPPORTED_SUFFIXES", "UNITS", "load_mesh"]
 
@@ -22,6 +23,7 @@ SUPPORTED_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off")
 UNITS = {"m": 1.0, "mm": 1e-3}
 MIN_EXTENT = 0.005  # m: smaller than a fingertip taxel pitch
 MAX_EXTENT = 2.0  # m: larger than the arm's reach
+MAX_FILE_BYTES = 512 * 1024**2  # an object mesh this large is not one the hand can touch
 
 
 def load_mesh(path: str | Path, units: str = "m") -> trimesh.Trimesh:
@@ -53,11 +55,7 @@ def load_mesh(path: str | Path, units: str = "m") -> trimesh.Trimesh:
     """
     if units not in UNITS:
         raise InputError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"mesh file not found: {path}")
-    if path.is_dir():
-        raise InputError(f"expected a mesh file, got a directory: {path}")
+    path = input_file(path, "mesh file", MAX_FILE_BYTES)
     suffix = path.suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise InputError(
@@ -71,7 +69,11 @@ def load_mesh(path: str | Path, units: str = "m") -> trimesh.Trimesh:
     if len(mesh.faces) == 0:
         raise InputError(f"mesh {path.name} has no faces (a point cloud or an empty file?)")
     if not np.isfinite(mesh.vertices).all():
-        raise InputError(f"mesh {path.name} has NaN or infinite vertex coordinates")
+        bad = int((~np.isfinite(mesh.vertices).all(axis=1)).sum())
+        raise InputError(f"mesh {path.name} has {bad} vertices with NaN or infinite coordinates")
+    # Read unprocessed so the check above sees NaN vertices (processing drops them and
+    # the faces using them, and the mesh then fails later as "not watertight").
+    mesh.process()
 
     mesh.apply_scale(UNITS[units])
     _check_extent(mesh, path, units)
@@ -84,7 +86,7 @@ def load_mesh(path: str | Path, units: str = "m") -> trimesh.Trimesh:
 
 def _read(path: Path, suffix: str) -> trimesh.Trimesh:
     try:
-        loaded = trimesh.load(str(path), file_type=suffix[1:])
+        loaded = trimesh.load(str(path), file_type=suffix[1:], process=False)
     except Exception as exc:  # trimesh raises anything from its many parsers
         msg = " ".join(str(exc).split()) or type(exc).__name__
         raise InputError(f"could not read mesh {path.name}: {msg[:200]}") from None
