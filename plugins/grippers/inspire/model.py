@@ -1,8 +1,9 @@
 """An Inspire RH56DFTP-style tactile right hand built from boxes and cylinders.
 
-Numbers come from ``facts/inspire-rh56dftp-and-ur5e.md`` (public URDFs, vendor pages,
-driver code); where the facts leave a choice open the value is marked *ours*. No file
-of Inspire's is used: the URDF text is generated from the tables below.
+Numbers ("the facts" below) come from public sources: Inspire's RH56DFX / RH56DFTP
+URDFs, vendor pages and driver code; where they leave a choice open the value is marked
+*ours*. No file of Inspire's is used: the URDF model is built (with yourdfpy) from the
+tables below.
 
 Root frame (``hand_base``, the mounting flange, the facts' "hand frame")::
 
@@ -30,21 +31,12 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+import yourdfpy
 
 from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
+from tactilekit.transforms import axis_angle, make_pose
 
-from .urdfkit import (
-    Box,
-    Cylinder,
-    Joint,
-    Link,
-    forward_kinematics,
-    grid,
-    pose,
-    rot_x,
-    rot_z,
-    to_urdf,
-)
+from ..primitives import Box, Cylinder, build_urdf, joint, link, link_poses, urdf_text
 
 # ------------------------------------------------------------------ dimensions (m, rad)
 
@@ -145,6 +137,18 @@ BODY_RGBA = (0.55, 0.57, 0.6, 1.0)
 FINGER_RGBA = (0.25, 0.25, 0.28, 1.0)
 
 # ----------------------------------------------------------------------- taxel arrays
+
+
+def grid(rows: int, cols: int, pitch_rows: float, pitch_cols: float) -> np.ndarray:
+    """(rows * cols, 2) float64 offsets of a centred grid, row-major.
+
+    Column 0 is the offset along the rows' direction (row index times ``pitch_rows``),
+    column 1 the offset across (column index times ``pitch_cols``), both centred on 0.
+    """
+    r = (np.arange(rows) - (rows - 1) / 2.0) * pitch_rows
+    c = (np.arange(cols) - (cols - 1) / 2.0) * pitch_cols
+    rr, cc = np.meshgrid(r, c, indexing="ij")
+    return np.column_stack([rr.ravel(), cc.ravel()])
 
 
 @dataclass(frozen=True)
@@ -302,7 +306,7 @@ def _palm_array() -> FlatArray:
 def _box(x: tuple[float, float], y: tuple[float, float], z: tuple[float, float]) -> Box:
     """An axis-aligned box from its extents (lo, hi) along x, y and z."""
     lo, hi = np.array([x[0], y[0], z[0]]), np.array([x[1], y[1], z[1]])
-    return Box(tuple(hi - lo), pose(translation=(lo + hi) / 2))
+    return Box(tuple(hi - lo), make_pose(t=(lo + hi) / 2))
 
 
 def _phalanx(
@@ -319,7 +323,9 @@ def _phalanx(
     return [
         _box(x, (-half_width, half_width), (0.0, length - tip_radius)),
         Cylinder(
-            tip_radius, 2 * half_width, pose(rot_x(np.pi / 2), (cx, 0.0, length - tip_radius))
+            tip_radius,
+            2 * half_width,
+            make_pose(axis_angle("x", np.pi / 2), (cx, 0.0, length - tip_radius)),
         ),
     ]
 
@@ -339,8 +345,8 @@ class HandModel:
     """The hand as data: links (parents first), joints, taxel arrays, coupled groups."""
 
     root: str
-    links: list[Link]
-    joints: list[Joint]
+    links: list[yourdfpy.Link]
+    joints: list[yourdfpy.Joint]
     arrays: list[FlatArray | TipArray]
     groups: list[FingerGroup]
     palm_frame: np.ndarray
@@ -348,8 +354,8 @@ class HandModel:
 
 def build_model() -> HandModel:
     """Assemble the RH56-style hand from the tables above."""
-    links: list[Link] = []
-    joints: list[Joint] = []
+    links: list[yourdfpy.Link] = []
+    joints: list[yourdfpy.Joint] = []
     palm_index = _box(
         (PALM_FACE_X - PALM_THICKNESS["index"], PALM_FACE_X), (PALM_SPLIT_Y, PALM_Y[1]), PALM_Z
     )
@@ -357,14 +363,12 @@ def build_model() -> HandModel:
         (PALM_FACE_X - PALM_THICKNESS["pinky"], PALM_FACE_X), (PALM_Y[0], PALM_SPLIT_Y), PALM_Z
     )
     links.append(
-        Link(
+        link(
             "hand_base",
             [
                 # The adapter plate belongs to the hand, so that the arm's last link and
                 # the wrist are joined without a gap in collision checks.
-                Cylinder(
-                    PLATE_RADIUS, PLATE_THICKNESS, pose(translation=(0, 0, -PLATE_THICKNESS / 2))
-                ),
+                Cylinder(PLATE_RADIUS, PLATE_THICKNESS, make_pose(t=(0, 0, -PLATE_THICKNESS / 2))),
                 _box(WRIST["x"], WRIST["y"], WRIST["z"]),
                 palm_index,
                 palm_pinky,
@@ -380,7 +384,7 @@ def build_model() -> HandModel:
         y, z = MCP[f]
         prox, dist = f"{f}_proximal", f"{f}_distal"
         links.append(
-            Link(
+            link(
                 prox,
                 _phalanx(PROXIMAL_X, PROXIMAL_HALF_WIDTH, PROXIMAL_LENGTH, None),
                 MASS["proximal"],
@@ -388,7 +392,7 @@ def build_model() -> HandModel:
             )
         )
         links.append(
-            Link(
+            link(
                 dist,
                 _phalanx(DISTAL_X, DISTAL_HALF_WIDTH, DISTAL_LENGTH[f], TIP_RADIUS),
                 MASS["distal"],
@@ -399,11 +403,11 @@ def build_model() -> HandModel:
         d_lo = FINGER_DISTAL_RATIO * lo + FINGER_DISTAL_OFFSET
         d_hi = FINGER_DISTAL_RATIO * hi + FINGER_DISTAL_OFFSET
         joints.append(
-            Joint(
+            joint(
                 f"{prox}_joint",
                 "hand_base",
                 prox,
-                pose(rot_x(-SPLAY[f]), (0.0, y, z)),
+                make_pose(axis_angle("x", -SPLAY[f]), (0.0, y, z)),
                 (0.0, 1.0, 0.0),
                 "revolute",
                 lo,
@@ -412,11 +416,11 @@ def build_model() -> HandModel:
             )
         )
         joints.append(
-            Joint(
+            joint(
                 f"{dist}_joint",
                 prox,
                 dist,
-                pose(translation=(0.0, 0.0, PROXIMAL_LENGTH)),
+                make_pose(t=(0.0, 0.0, PROXIMAL_LENGTH)),
                 (0.0, 1.0, 0.0),
                 "revolute",
                 *FINGER_DISTAL_LIMITS,
@@ -438,7 +442,7 @@ def build_model() -> HandModel:
             # The base reaches back over the rotation axis, where it sits on the palm.
             hw = THUMB_HALF_WIDTH[name]
             shapes = [_box(THUMB_X[name], (-hw, hw), (-0.008, length))]
-        links.append(Link(name, shapes, MASS[name], FINGER_RGBA))
+        links.append(link(name, shapes, MASS[name], FINGER_RGBA))
     b_lo, b_hi = THUMB_BEND_RANGE
     i_hi = min(THUMB_INTERMEDIATE_RATIO * b_hi, THUMB_INTERMEDIATE_LIMIT)
     d_hi = min(THUMB_DISTAL_RATIO * b_hi, THUMB_DISTAL_LIMIT)
@@ -446,44 +450,44 @@ def build_model() -> HandModel:
     joints += [
         # Axis -z of the hand, written in the thumb frame: rotation swings the thumb
         # from beside the palm (+y) to in front of it (+x), into opposition.
-        Joint(
+        joint(
             "thumb_rotation_joint",
             "hand_base",
             "thumb_base",
-            pose(R_thumb, THUMB_BASE),
+            make_pose(R_thumb, THUMB_BASE),
             tuple(R_thumb.T @ np.array([0.0, 0.0, -1.0])),
             "revolute",
             r_lo,
             r_hi,
             **lim,
         ),
-        Joint(
+        joint(
             "thumb_bend_joint",
             "thumb_base",
             "thumb_proximal",
-            pose(translation=(0, 0, THUMB_SEGMENTS[0])),
+            make_pose(t=(0, 0, THUMB_SEGMENTS[0])),
             (0, 1, 0),
             "revolute",
             b_lo,
             b_hi,
             **lim,
         ),
-        Joint(
+        joint(
             "thumb_intermediate_joint",
             "thumb_proximal",
             "thumb_intermediate",
-            pose(translation=(0, 0, THUMB_SEGMENTS[1])),
+            make_pose(t=(0, 0, THUMB_SEGMENTS[1])),
             (0, 1, 0),
             "revolute",
             0.0,
             THUMB_INTERMEDIATE_LIMIT,
             **lim,
         ),
-        Joint(
+        joint(
             "thumb_distal_joint",
             "thumb_intermediate",
             "thumb_distal",
-            pose(translation=(0, 0, THUMB_SEGMENTS[2])),
+            make_pose(t=(0, 0, THUMB_SEGMENTS[2])),
             (0, 1, 0),
             "revolute",
             0.0,
@@ -511,7 +515,9 @@ def build_model() -> HandModel:
 
     # Palm frame: on the palm array's centre; z = palm normal (+x of the hand),
     # x = hand axis (+z), y = z cross x (-y of the hand, towards the pinky).
-    palm = pose(np.column_stack([[0, 0, 1], [0, -1, 0], [1, 0, 0]]), (PALM_FACE_X, *PALM_CENTRE))
+    palm = make_pose(
+        np.column_stack([[0, 0, 1], [0, -1, 0], [1, 0, 0]]), (PALM_FACE_X, *PALM_CENTRE)
+    )
     return HandModel("hand_base", links, joints, arrays, groups, palm)
 
 
@@ -553,9 +559,13 @@ class InspireHand(Gripper):
         return build_model()
 
     @cached_property
+    def urdf_model(self) -> yourdfpy.URDF:
+        """The hand as a yourdfpy model; built on first access."""
+        return build_urdf("inspire_rh56dftp_right", self.model.links, self.model.joints)
+
+    @cached_property
     def _urdf(self) -> str:
-        m = self.model
-        return to_urdf("inspire_rh56dftp_right", m.links, m.joints)
+        return urdf_text(self.urdf_model)
 
     @cached_property
     def _taxels(self) -> TaxelLayout:
@@ -567,7 +577,7 @@ class InspireHand(Gripper):
     def mount(self) -> np.ndarray:
         """(4, 4) float64: the flange 20 mm (the plate) out along tool0 z, turned 180 deg
         about it (the public UR5e + RH56 mount); the fingers point along tool0 z."""
-        return pose(rot_z(np.pi), (0.0, 0.0, PLATE_THICKNESS))
+        return make_pose(axis_angle("z", np.pi), (0.0, 0.0, PLATE_THICKNESS))
 
     def palm_frame(self) -> np.ndarray:
         return self.model.palm_frame.copy()
@@ -596,4 +606,4 @@ class InspireHand(Gripper):
 
     def link_poses(self, q: dict[str, float] | None = None) -> dict[str, np.ndarray]:
         """(4, 4) float64 pose of every link in the root frame at joint positions ``q``."""
-        return forward_kinematics(self.model.root, self.model.joints, q)
+        return link_poses(self.urdf_model, q)

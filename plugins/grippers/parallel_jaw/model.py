@@ -22,8 +22,12 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
+import yourdfpy
 
 from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
+from tactilekit.transforms import make_pose
+
+from ..primitives import Box, Cylinder, build_urdf, joint, link, urdf_text
 
 STROKE = 0.085  # m, jaws fully open: 85 mm between the pads
 COUPLING = (0.0375, 0.0135)  # radius, height, m
@@ -32,18 +36,8 @@ JAW = {"thickness": 0.008, "half_width": 0.011, "z": (-0.015, 0.050)}  # in the 
 PAD = {"rows": 16, "cols": 8, "pitch": 0.0025, "centre_z": 0.025}  # rows along z
 MAX_FORCE = 20.0  # N: the 2F-85's lowest grip force setting, gentle enough to explore
 MASS = {"body": 0.85, "jaw": 0.03}  # kg
-
-
-def _box_xml(
-    size: tuple[float, float, float], centre: tuple[float, float, float], rgba: str
-) -> str:
-    s = " ".join(f"{v:.6g}" for v in size)
-    c = " ".join(f"{v:.6g}" for v in centre)
-    geom = f'<origin xyz="{c}" rpy="0 0 0"/><geometry><box size="{s}"/></geometry>'
-    return (
-        f'    <visual>{geom}<material name=""><color rgba="{rgba}"/></material></visual>\n'
-        f"    <collision>{geom}</collision>"
-    )
+BODY_RGBA = (0.2, 0.2, 0.22, 1.0)
+JAW_RGBA = (0.3, 0.3, 0.3, 1.0)
 
 
 def _jaw_geometry(side: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -64,47 +58,58 @@ class ParallelJaw(Gripper):
     joint_names = ("left_jaw_joint", "right_jaw_joint")
 
     @cached_property
-    def _urdf(self) -> str:
+    def urdf_model(self) -> yourdfpy.URDF:
+        """The gripper as a yourdfpy model; built on first access."""
         (x0, x1), (y0, y1), (z0, z1) = BODY
-        body = _box_xml((x1 - x0, y1 - y0, z1 - z0), (0, 0, (z0 + z1) / 2), "0.2 0.2 0.22 1")
         r, hc = COUPLING
-        cyl = f'<origin xyz="0 0 {hc / 2:.6g}" rpy="0 0 0"/><geometry><cylinder radius="{r}"'
-        cyl += f' length="{hc}"/></geometry>'
-        # Inertial frame on the link frame: pybullet reports a base's pose at its
-        # inertial frame, and this keeps that pose equal to the flange's.
         ib = MASS["body"] * 0.002
-        parts = [
-            '<?xml version="1.0"?>\n<robot name="parallel_jaw">',
-            '  <link name="flange">',
-            f'    <inertial><origin xyz="0 0 0"/><mass value="{MASS["body"]}"/><inertia'
-            f' ixx="{ib:.6g}" ixy="0" ixz="0" iyy="{ib:.6g}" iyz="0"'
-            f' izz="{ib / 2:.6g}"/></inertial>',
-            f'    <visual>{cyl}<material name=""><color rgba="0.5 0.5 0.5 1"/></material></visual>',
-            f"    <collision>{cyl}</collision>",
-            body,
-            "  </link>",
+        links = [
+            # Inertial frame on the link frame: pybullet reports a base's pose at its
+            # inertial frame, and this keeps that pose equal to the flange's.
+            link(
+                "flange",
+                [
+                    Cylinder(r, hc, make_pose(t=(0.0, 0.0, hc / 2))),
+                    Box((x1 - x0, y1 - y0, z1 - z0), make_pose(t=(0.0, 0.0, (z0 + z1) / 2))),
+                ],
+                MASS["body"],
+                BODY_RGBA,
+                inertial_at_origin=True,
+                inertia=np.diag([ib, ib, ib / 2]),
+            )
         ]
+        joints = []
         for side, name in ((1, "left"), (-1, "right")):
             size, centre = _jaw_geometry(side)
-            ij = MASS["jaw"] * 1e-4
-            parts += [
-                f'  <link name="{name}_jaw">',
-                f'    <inertial><origin xyz="{" ".join(f"{v:.6g}" for v in centre)}"/>'
-                f'<mass value="{MASS["jaw"]}"/><inertia ixx="{ij:.3g}" ixy="0" ixz="0"'
-                f' iyy="{ij:.3g}" iyz="0" izz="{ij:.3g}"/></inertial>',
-                _box_xml(size, centre, "0.3 0.3 0.3 1"),
-                "  </link>",
-                f'  <joint name="{name}_jaw_joint" type="prismatic">',
-                f'    <parent link="flange"/><child link="{name}_jaw"/>',
-                f'    <origin xyz="0 {side * STROKE / 2:.6g} {z1:.6g}" rpy="0 0 0"/>',
-                # Positive travel closes: each jaw moves towards the other.
-                f'    <axis xyz="0 {-side} 0"/>',
-                f'    <limit lower="0" upper="{STROKE / 2:.6g}" effort="{MAX_FORCE}"'
-                ' velocity="0.15"/>',
-                "  </joint>",
-            ]
-        parts.append("</robot>\n")
-        return "\n".join(parts)
+            links.append(
+                link(
+                    f"{name}_jaw",
+                    [Box(size, make_pose(t=centre))],
+                    MASS["jaw"],
+                    JAW_RGBA,
+                    inertia=np.eye(3) * MASS["jaw"] * 1e-4,
+                )
+            )
+            joints.append(
+                joint(
+                    f"{name}_jaw_joint",
+                    "flange",
+                    f"{name}_jaw",
+                    make_pose(t=(0.0, side * STROKE / 2, z1)),
+                    # Positive travel closes: each jaw moves towards the other.
+                    (0.0, -side, 0.0),
+                    "prismatic",
+                    0.0,
+                    STROKE / 2,
+                    effort=MAX_FORCE,
+                    velocity=0.15,
+                )
+            )
+        return build_urdf("parallel_jaw", links, joints)
+
+    @cached_property
+    def _urdf(self) -> str:
+        return urdf_text(self.urdf_model)
 
     @cached_property
     def _taxels(self) -> TaxelLayout:
