@@ -293,7 +293,12 @@ class PlanningProblem:
         Largest joint-space step (rad, max-norm) between two checked states.
     seed : int, optional
         Seeds a sampling planner, so that the same query gives the same path (as long as
-        it is solved within the time limit); None leaves it random.
+        it is solved within the budget); None leaves it random.
+    max_checks : int, optional
+        Most states a planner may check for validity: a budget of work that, unlike
+        ``time_limit``, does not depend on the machine's speed or load, so a seeded
+        query gives the same answer everywhere. When set, ``time_limit`` is only a
+        safety net. None: the time limit alone bounds the search.
     """
 
     joint_names: tuple[str, ...]
@@ -305,6 +310,7 @@ class PlanningProblem:
     time_limit: float = 1.0
     resolution: float = 0.01
     seed: int | None = None
+    max_checks: int | None = None
 
 
 @dataclass

@@ -3,6 +3,10 @@
 OMPL checks motions at a resolution that is a fraction of the space's extent and was
 seen cutting through obstacles at its default, so the resolution is set from the
 problem and the simplified path is checked again densely before it is returned.
+
+With ``PlanningProblem.max_checks`` the search ends after that many validity checks
+(looked at once per planner iteration) instead of at a deadline, so a seeded query
+gives the same path on any machine under any load.
 """
 
 from __future__ import annotations
@@ -88,7 +92,11 @@ class OMPLPlanner(Planner):
         space.setBounds(bounds)
         ss = og.SimpleSetup(space)
 
+        checks = 0
+
         def valid(state) -> bool:
+            nonlocal checks
+            checks += 1
             q = np.fromiter((state[i] for i in range(j)), np.float64, j)
             return bool(problem.is_valid(q[None])[0])
 
@@ -105,14 +113,25 @@ class OMPLPlanner(Planner):
         ss.setPlanner(getattr(og, self.algorithm)(si))
         ss.setup()
 
+        budget = problem.max_checks
+        # With a check budget the search stops on the same iteration on any machine
+        # under any load; the time limit stays as a hard cap (callers set it generously).
+        deadline = t0 + problem.time_limit
+        spent = 0
+
+        def stop() -> bool:
+            return (budget is not None and checks - spent >= budget) or (
+                time.perf_counter() >= deadline
+            )
+
         status = "timeout"
         for _ in range(self.attempts):
-            left = problem.time_limit - (time.perf_counter() - t0)
-            if left <= 0:
+            if time.perf_counter() >= deadline:
                 break
-            solved = ss.solve(left)
+            spent = checks  # each attempt gets the whole budget
+            solved = ss.solve(ob.PlannerTerminationCondition(stop))
             if not (solved and ss.haveExactSolutionPath()):
-                status = "timeout"
+                status = "timeout" if budget is None else "budget"
                 continue
             raw = ss.getSolutionPath()
             if self.simplify:

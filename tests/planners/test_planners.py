@@ -99,3 +99,79 @@ def test_ompl_with_a_seed_gives_the_same_path_and_another_seed_another():
     a, b, c = path(7), path(8), path(7)
     np.testing.assert_array_equal(a, c)
     assert a.shape != b.shape or not np.array_equal(a, b)
+
+
+def test_ompl_check_budget_makes_a_seeded_query_independent_of_load():
+    """The same seed and budget give the same path however slow each check is."""
+    import time
+
+    start, goal = -np.ones(6), np.ones(6)
+    free = sphere_obstacle(np.zeros(6), 1.0)
+    planner = create("planner", "ompl")
+
+    def path(delays):
+        def valid(q):
+            time.sleep(float(delays.uniform(0, 2e-4)))  # a machine under varying load
+            return free(q)
+
+        problem = PlanningProblem(
+            NAMES,
+            LO,
+            HI,
+            start,
+            goal,
+            valid,
+            time_limit=5.0,
+            resolution=0.02,
+            seed=3,
+            max_checks=20000,
+        )
+        res = planner.plan(problem)
+        assert res.ok, res.status
+        return res.trajectory.positions
+
+    a = path(np.random.default_rng(0))
+    b = path(np.random.default_rng(1))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_ompl_check_budget_bounds_the_work_of_an_impossible_query():
+    import time
+
+    start, goal = -np.ones(6), np.ones(6)
+    inside = sphere_obstacle(np.zeros(6), 1.0)
+
+    def run(delays) -> tuple[str, int]:
+        calls = 0
+
+        def valid(q):
+            nonlocal calls
+            calls += len(q)
+            time.sleep(float(delays.uniform(0, 1e-4)))  # a machine under varying load
+            # The goal sits in a sealed pocket: no path exists.
+            sealed = np.abs(np.linalg.norm(q - goal, axis=1) - 0.3) < 0.05
+            return inside(q) & ~sealed
+
+        problem = PlanningProblem(
+            NAMES,
+            LO,
+            HI,
+            start,
+            goal,
+            valid,
+            time_limit=60.0,
+            resolution=0.02,
+            seed=1,
+            max_checks=500,
+        )
+        res = create("planner", "ompl", attempts=2).plan(problem)
+        assert not res.ok
+        return res.status, calls
+
+    status, calls = run(np.random.default_rng(0))
+    assert status == "budget"
+    # The planner looks at the budget once per iteration, so an attempt can overrun it
+    # by one extension's motion check, but never by more.
+    assert calls < 2 * 500 * 1.5
+    # The same work to the check under another load, where a time limit would not be.
+    assert run(np.random.default_rng(1)) == (status, calls)
