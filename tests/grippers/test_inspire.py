@@ -8,6 +8,7 @@ from tactilekit_plugins.grippers.inspire import InspireHand
 from tactilekit_plugins.grippers.inspire.model import DISTAL_LENGTH
 
 from tactilekit.testing import check_gripper
+from tactilekit.transforms import rotation_log
 
 FINGERS = ("pinky", "ring", "middle", "index")
 EXPECTED_ARRAYS = {
@@ -83,6 +84,23 @@ def test_finger_groups_couple_the_joints(hand):
     assert (b, i, d) == pytest.approx((0.3, 1.334 * 0.3, 0.667 * 0.3), abs=2e-4)
     assert 13.0 <= bend.max_force <= 15.0
     assert groups["thumb_rotation"].joint_positions(1.0) == pytest.approx([1.308])
+
+
+def test_only_the_flexing_groups_curl(hand):
+    # Finger grazing closes the groups that curl; the thumb's rotation swings it into
+    # opposition about the hand axis and must stay where it is.
+    curling = [g.name for g in hand.finger_groups() if g.curls]
+    assert curling == [*FINGERS, "thumb_bend"]
+    # What the flag stands for: a curling group's first joint turns across the gripper
+    # axis (palm x), the rotation group's about it.
+    x_palm = hand.palm_frame()[:3, 0]
+    open_poses = hand.link_poses()
+    for g in hand.finger_groups():
+        child = next(j.child for j in hand.model.joints if j.name == g.joints[0])
+        closed = hand.link_poses(hand.joint_positions({g.name: 1.0}))[child]
+        w = rotation_log(closed[:3, :3] @ open_poses[child][:3, :3].T)
+        along = abs(w @ x_palm) / np.linalg.norm(w)
+        assert (along < 0.5) if g.curls else (along > 0.99), (g.name, along)
 
 
 def test_taxel_arrays_have_the_rh56dftp_counts(hand):

@@ -81,6 +81,7 @@ def test_modes_that_need_a_palm_or_curling_refuse_it(jaw):
             return None
 
     assert jaw.capabilities == {"fingers", "power-grasp"}
+    assert not any(g.curls for g in jaw.finger_groups())  # no "curl", no curling group
     with pytest.raises(InputError, match="palm"):
         Rolling().check(jaw)
     # And whatever modes are installed agree with the capabilities.

@@ -505,7 +505,15 @@ def build_model() -> HandModel:
         )
     )
     groups.append(
-        FingerGroup("thumb_rotation", ("thumb_rotation_joint",), (r_lo,), (r_hi,), THUMB_FORCE)
+        # Opposition, not flexion: grazing leaves it where it is (curls=False).
+        FingerGroup(
+            "thumb_rotation",
+            ("thumb_rotation_joint",),
+            (r_lo,),
+            (r_hi,),
+            THUMB_FORCE,
+            curls=False,
+        )
     )
 
     arrays: list[FlatArray | TipArray] = []

@@ -150,7 +150,10 @@ class ParallelJaw(Gripper):
 
     def finger_groups(self) -> list[FingerGroup]:
         half = STROKE / 2
-        return [FingerGroup("jaws", self.joint_names, (0.0, 0.0), (half, half), MAX_FORCE)]
+        # The jaws slide towards each other; nothing flexes towards a palm.
+        return [
+            FingerGroup("jaws", self.joint_names, (0.0, 0.0), (half, half), MAX_FORCE, curls=False)
+        ]
 
     def taxels(self) -> TaxelLayout:
         return self._taxels
