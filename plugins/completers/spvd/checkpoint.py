@@ -5,6 +5,8 @@ A checkpoint is one ``.safetensors`` file:
 - tensors ``model.<name>``: the network's state dict (float32);
 - tensors ``optim.<param index>.<field>``: Adam's state, only in training checkpoints
   (``last.safetensors``), so a run can resume;
+- tensors ``ema.<name>``: the exponential moving average of the weights, only in
+  training checkpoints (older ones lack it: training then starts the average anew);
 - metadata (string -> string): ``format`` = ``tactilekit-spvd``, ``schema_version``,
   ``config`` (the :class:`SPVDConfig` as JSON), ``normalization`` (JSON: lambda and
   the scale definition), ``diffusion`` (JSON: T and the beta range), ``sampler``
@@ -58,6 +60,9 @@ class Checkpoint:
     optimizer_state : dict or None
         An ``optimizer.load_state_dict`` argument, when the file holds one and it was
         asked for.
+    ema_state : dict or None
+        The EMA weights (a ``load_state_dict`` argument), when the file holds them and
+        the optimizer state was asked for.
     metadata : dict
         The raw metadata strings.
     """
@@ -70,6 +75,7 @@ class Checkpoint:
     sampler: dict[str, Any] = field(default_factory=dict)
     diffusion: dict[str, Any] = field(default_factory=dict)
     optimizer_state: dict[str, Any] | None = None
+    ema_state: dict[str, torch.Tensor] | None = None
     metadata: dict[str, str] = field(default_factory=dict)
 
 
@@ -83,8 +89,9 @@ def save_checkpoint(
     optimizer: torch.optim.Optimizer | None = None,
     sampler: dict[str, Any] | None = None,
     extra: dict[str, Any] | None = None,
+    ema: torch.nn.Module | None = None,
 ) -> Path:
-    """Write ``model`` (and optionally the optimizer state) atomically.
+    """Write ``model`` (and optionally the optimizer state and EMA weights) atomically.
 
     The file is written next to its destination and moved into place with
     ``os.replace``, so a run killed mid-write leaves the previous checkpoint intact.
@@ -124,6 +131,9 @@ def save_checkpoint(
                 t = value if torch.is_tensor(value) else torch.tensor(value)
                 tensors[f"optim.{idx}.{name}"] = t.detach().to("cpu").contiguous().clone()
         meta["optim_groups"] = json.dumps(state["param_groups"])
+    if ema is not None:
+        for k, v in ema.state_dict().items():
+            tensors[f"ema.{k}"] = v.detach().to("cpu", torch.float32).contiguous().clone()
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         save_file(tensors, str(tmp), metadata=meta)
@@ -213,6 +223,9 @@ def load_checkpoint(
                 _, idx, name = k.split(".", 2)
                 state.setdefault(int(idx), {})[name] = v
         opt_state = {"state": state, "param_groups": groups}
+    ema_state = None
+    if with_optimizer and any(k.startswith("ema.") for k in tensors):
+        ema_state = {k[4:]: v for k, v in tensors.items() if k.startswith("ema.")}
     try:
         step = int(meta.get("step", "0"))
     except ValueError:
@@ -226,5 +239,6 @@ def load_checkpoint(
         sampler=_meta_json(meta, "sampler", path),
         diffusion=_meta_json(meta, "diffusion", path),
         optimizer_state=opt_state,
+        ema_state=ema_state,
         metadata=meta,
     )

@@ -1,9 +1,11 @@
 """Diffusion schedule, the DDPM training loss and the DDIM sampler.
 
 Linear betas 1e-4 .. 0.02 over T = 1000 steps, epsilon prediction, MSE loss (SPVD's and
-the paper's setting). The DDIM sampler (Song et al. 2021) runs any number of steps with
+the paper's setting), optionally weighted per step (min-SNR-gamma or EDM-style, see
+:func:`loss_weights`). The DDIM sampler (Song et al. 2021) runs any number of steps with
 ``eta = 0`` by default (deterministic given the initial noise), starts from Gaussian
-noise clamped to +-3 and draws several samples in one batch.
+noise clamped to +-3, draws several samples in one batch and, given an unconditional
+denoiser, applies classifier-free guidance (Ho & Salimans 2021).
 """
 
 from __future__ import annotations
@@ -45,14 +47,55 @@ class Schedule:
         return ab.sqrt() * x0 + (1.0 - ab).sqrt() * noise
 
 
+#: Per-step weightings of the epsilon MSE that :func:`loss_weights` knows.
+WEIGHTINGS = ("eps", "min-snr", "edm")
+
+
+def loss_weights(
+    schedule: Schedule,
+    t: Tensor,
+    weighting: str = "eps",
+    gamma: float = 5.0,
+    sigma_data: float | None = None,
+) -> Tensor:
+    """Weight of the epsilon MSE at each step ``t`` (B,) int64 -> (B,) float64.
+
+    - ``"eps"``: 1 (the plain DDPM loss).
+    - ``"min-snr"``: ``min(SNR, gamma) / SNR`` (Hang et al. 2023): the x0 error weighted
+      by ``min(SNR, gamma)``, so the nearly clean steps, whose tangential noise cannot be
+      predicted, stop dominating.
+    - ``"edm"``: ``1 / c_out(t)^2`` for the model's preconditioned head
+      ``eps = c_skip x_t + c_out F`` (:class:`~.model.SPVDUNet`), i.e. a uniform MSE on
+      the network's own output F, as EDM (Karras et al. 2022) trains it. The plain loss
+      weights F by ``c_out^2``, 0.035 at t = 500 and 1e-5 at t = 999, so the noisy
+      steps where a sampler started from noise decides the object's centre and extent
+      are barely trained; this weighting trains them as much as the rest.
+    """
+    ab = schedule.alphas_cumprod.to(t.device)[t]
+    if weighting == "eps":
+        return torch.ones_like(ab)
+    if weighting == "min-snr":
+        snr = ab / (1.0 - ab)
+        return snr.clamp(max=float(gamma)) / snr
+    if weighting == "edm":
+        if sigma_data is None:
+            raise ValueError("the 'edm' weighting needs the model's sigma_data")
+        s2 = float(sigma_data) ** 2
+        return (ab * s2 + 1.0 - ab) / (ab * s2)
+    raise ValueError(f"unknown loss weighting {weighting!r}; known: {', '.join(WEIGHTINGS)}")
+
+
 def training_loss(
     denoise: Denoiser,
     schedule: Schedule,
     x0: Tensor,
     generator: torch.Generator | None = None,
     t_max: int | None = None,
+    weighting: str = "eps",
+    gamma: float = 5.0,
+    sigma_data: float | None = None,
 ) -> Tensor:
-    """DDPM loss: MSE between the true and the predicted noise at uniform random t.
+    """DDPM loss: (weighted) MSE between the true and the predicted noise at uniform t.
 
     Parameters
     ----------
@@ -65,6 +108,8 @@ def training_loss(
     t_max : int, optional
         Draw t from 0..t_max only: fine-tuning for sampling that starts from a prior
         noised to at most that step.
+    weighting, gamma, sigma_data : str, float, float
+        The per-step weight, see :func:`loss_weights`.
 
     Returns
     -------
@@ -75,7 +120,11 @@ def training_loss(
     t = torch.randint(0, hi, (b,), generator=generator).to(x0.device)
     noise = torch.randn(x0.shape, generator=generator).to(x0.device, x0.dtype)
     pred = denoise(schedule.q_sample(x0, t, noise), t)
-    return torch.mean((pred - noise) ** 2)
+    per_sample = ((pred - noise) ** 2).mean(dim=(1, 2))
+    if weighting == "eps":
+        return per_sample.mean()
+    w = loss_weights(schedule, t, weighting, gamma, sigma_data).to(per_sample.dtype)
+    return (w * per_sample).mean()
 
 
 def ddim_timesteps(T: int, steps: int, start: int | None = None) -> list[int]:
@@ -109,6 +158,8 @@ def ddim_sample(
     noise_clamp: float = 3.0,
     x_start: Tensor | None = None,
     t_start: int | None = None,
+    guidance: float = 1.0,
+    uncond: Denoiser | None = None,
 ) -> Tensor:
     """Sample point clouds with DDIM.
 
@@ -136,11 +187,21 @@ def ddim_sample(
         coarse shape and the model redraws the detail. None starts from pure noise.
     t_start : int, optional
         The step the guess is noised to; required with ``x_start``.
+    guidance : float
+        Classifier-free guidance scale w: ``eps = eps_u + w (eps_c - eps_u)``. 1 uses
+        the conditional prediction alone (one network call per step); w > 1 follows the
+        contacts more closely at the cost of a second call per step. Needs a model
+        trained with condition dropout (``TrainOptions.cond_drop``).
+    uncond : callable, optional
+        ``uncond(x_t, t) -> eps``: the same model with the condition dropped; required
+        when ``guidance != 1``.
 
     Returns
     -------
     x0 : (B, N, 3) float32
     """
+    if guidance != 1.0 and uncond is None:
+        raise ValueError("classifier-free guidance needs the unconditional denoiser")
     ab_all = schedule.alphas_cumprod
     # One draw per sample, in order: sample k's noise does not depend on how many
     # samples were asked for (a single draw of (B, N, 3) would not be a prefix).
@@ -161,6 +222,9 @@ def ddim_sample(
         ab_prev = float(ab_all[ts[i + 1]]) if i + 1 < len(ts) else 1.0
         tt = torch.full((shape[0],), t, dtype=torch.long, device=device)
         eps = denoise(x, tt)
+        if guidance != 1.0:
+            eps_u = uncond(x, tt)
+            eps = eps_u + guidance * (eps - eps_u)
         x0 = (x - (1.0 - ab) ** 0.5 * eps) / ab**0.5
         if clip_x0 is not None:
             x0 = x0.clamp(-clip_x0, clip_x0)

@@ -585,3 +585,14 @@ class SPVDUNet(nn.Module):
 def count_parameters(model: nn.Module) -> int:
     """Number of trainable parameters."""
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+def empty_condition(device: torch.device | str = "cpu") -> tuple[Tensor, Tensor, Tensor]:
+    """No contacts: ``(points (0, 3), normals (0, 3), batch (0,))`` for :class:`SPVDUNet`.
+
+    The unconditional prediction that classifier-free guidance needs is the model's
+    output without contacts (what condition dropout trains), so no "null" embedding or
+    other extra parameter exists and checkpoints from before the dropout still load.
+    """
+    z = torch.zeros((0, 3), device=device)
+    return z, z.clone(), torch.zeros((0,), dtype=torch.long, device=device)

@@ -2,20 +2,30 @@
 
 ``train(dataset_root, out_dir, ...)`` reads a ``tactilekit generate`` dataset (or any
 :class:`~.synthetic.SampleSource`, e.g. :class:`~.synthetic.SyntheticSource`), applies
-the paper's augmentations per sample and optimises the DDPM loss with Adam, a one-cycle
-learning rate (linear warm-up, cosine decay) and gradient-norm clipping at 10.
+the paper's augmentations per sample and optimises the DDPM loss (weighted per step,
+EDM-style by default) with Adam, a one-cycle learning rate (linear warm-up, cosine
+decay) and gradient-norm clipping at 10. It keeps an exponential moving average (EMA)
+of the weights, which is what ships and what is sampled from, and drops each sample's
+contacts with probability ``cond_drop`` so the model also learns the unconditional
+prediction that classifier-free guidance needs.
 
-Every ``save_every`` steps it writes, atomically, ``out_dir/last.safetensors`` (weights
-+ Adam state: what ``resume`` reads) and ``out_dir/model.safetensors`` (weights only:
-what ``SPVDCompleter(checkpoint=...)`` reads), and appends JSON lines to
-``out_dir/train.jsonl``. Randomness is a pure function of ``(seed, step)``, so a
-resumed run draws the same batches it would have drawn without the interruption.
+Every ``save_every`` steps it writes, atomically, ``out_dir/last.safetensors`` (training
+weights + EMA + Adam state: what ``resume`` reads) and ``out_dir/model.safetensors``
+(the EMA weights only: what ``SPVDCompleter(checkpoint=...)`` reads), and appends JSON
+lines to ``out_dir/train.jsonl``; every ``val_every`` steps it also samples the EMA
+model from noise on a fixed validation subset and logs the mean Chamfer, keeping the
+best checkpoint as ``out_dir/best.safetensors``. Randomness is a pure function of
+``(seed, step)``, so a resumed run draws the same batches it would have drawn without
+the interruption.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import math
+import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
@@ -33,6 +43,7 @@ from .synthetic import DatasetSource, SampleSource, SyntheticSource
 LAST = "last.safetensors"
 FINAL = "model.safetensors"
 LOG = "train.jsonl"
+BEST = "best.safetensors"
 
 
 @dataclass
@@ -81,6 +92,23 @@ class TrainOptions:
     sampler_prior : str, optional
         Prior completer written into the checkpoint's sampler defaults (with ``t_max`` as
         its step).
+    ema_decay : float
+        Decay of the weights' EMA (0 keeps none: the training weights ship). The
+        effective decay is ``min(ema_decay, (1 + n) / (10 + n))`` after n updates, so a
+        young average is not dominated by the initial weights.
+    cond_drop : float
+        Probability of dropping a sample's contacts (the unconditional case of
+        classifier-free guidance).
+    loss_weight : str
+        Per-step loss weight: ``"eps"`` (plain), ``"min-snr"`` or ``"edm"`` (see
+        :func:`~.diffusion.loss_weights`).
+    snr_gamma : float
+        Gamma of ``"min-snr"``.
+    val_chamfer_samples : int
+        Validation clouds completed from noise (the paper's sampler) at every
+        validation, for the mean Chamfer (0 skips it).
+    val_steps : int
+        DDIM steps of that sampler.
     """
 
     n_points: int = 2048
@@ -106,6 +134,12 @@ class TrainOptions:
     clip_x0: float = 8.0
     t_max: int | None = None
     sampler_prior: str | None = None
+    ema_decay: float = 0.999
+    cond_drop: float = 0.1
+    loss_weight: str = "edm"
+    snr_gamma: float = 5.0
+    val_chamfer_samples: int = 8
+    val_steps: int = 10
 
 
 @dataclass
@@ -121,7 +155,9 @@ class TrainResult:
     loss : float
         Mean training loss over the last logging window (nan if no step ran).
     val_loss : float or None
-        Last validation loss.
+        Last validation loss (of the EMA weights when there is an EMA).
+    val_chamfer_mm : float or None
+        Last validation mean Chamfer, mm.
     model_path, last_path, log_path : Path
     elapsed : float
         Seconds spent in this call.
@@ -137,6 +173,72 @@ class TrainResult:
     log_path: Path
     elapsed: float
     history: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    val_chamfer_mm: float | None = None
+
+
+class EMA:
+    """Exponential moving average of a model's weights (a frozen copy of the model).
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        The model being trained; the average starts at its current weights.
+    decay : float
+        Upper bound of the per-update decay.
+    updates : int
+        Updates already done (a resumed average).
+    """
+
+    def __init__(self, model: Any, decay: float, updates: int = 0):
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.decay = float(decay)
+        self.updates = int(updates)
+
+    def update(self, model: Any) -> None:
+        """Move the average towards ``model``'s current weights."""
+        import torch
+
+        self.updates += 1
+        d = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        with torch.no_grad():
+            for e, p in zip(self.model.parameters(), model.parameters(), strict=True):
+                e.lerp_(p.detach(), 1.0 - d)
+
+
+class ConcatSource:
+    """Several sample sources as one: indices run through them in order.
+
+    Parameters
+    ----------
+    sources : sequence of SampleSource
+    """
+
+    def __init__(self, sources: list[SampleSource]):
+        self.sources = list(sources)
+        self.offsets = np.cumsum([0] + [len(s) for s in self.sources])
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def get(self, index: int, rng: np.random.Generator):
+        k = int(np.searchsorted(self.offsets, index, side="right")) - 1
+        return self.sources[k].get(index - int(self.offsets[k]), rng)
+
+
+def drop_condition(cp: Any, cn: Any, cb: Any, drop: np.ndarray) -> tuple[Any, Any, Any]:
+    """Remove the contacts of the samples where ``drop`` (B,) bool is set.
+
+    A sample without contacts is the unconditional case: no voxel has the contact flag,
+    so the model needs no extra "null" parameters and old checkpoints stay loadable.
+    """
+    import torch
+
+    if not drop.any():
+        return cp, cn, cb
+    keep = ~torch.as_tensor(drop, device=cb.device)[cb]
+    return cp[keep], cn[keep], cb[keep]
 
 
 def make_example(
@@ -211,7 +313,13 @@ def lr_at(step: int, total: int, lr: float, warmup: float, final: float) -> floa
     return lr * (final + (1 - final) * 0.5 * (1 + math.cos(math.pi * p)))
 
 
-def _source(data: str | Path | SampleSource, split: str) -> SampleSource | None:
+def _source(data: Any, split: str) -> SampleSource | None:
+    if isinstance(data, (list, tuple)):
+        parts = [_source(d, split) for d in data]
+        if split == "train":
+            return ConcatSource(parts)
+        # Validation: the first dataset that has the split (a fixed, comparable set).
+        return next((p for p in parts if p is not None and len(p) > 0), None)
     if isinstance(data, (str, Path)):
         if str(data) == "synthetic":
             return SyntheticSource()
@@ -226,7 +334,7 @@ def _source(data: str | Path | SampleSource, split: str) -> SampleSource | None:
 
 def _train_time(ck: Any) -> float:
     """Seconds of training a checkpoint's weights have had (recorded in its metadata)."""
-    return float(json.loads(ck.metadata.get("extra", "{}")).get("train_time", 0.0))
+    return float(_extra(ck).get("train_time", 0.0))
 
 
 def _draw(source, index: int, rng: np.random.Generator, opts: TrainOptions):
@@ -258,10 +366,11 @@ def train(
 
     Parameters
     ----------
-    dataset_root : path, "synthetic" or SampleSource
+    dataset_root : path, "synthetic", SampleSource or a list of them
         A ``tactilekit generate`` dataset directory (its 'train' split; its 'val' split,
-        when present, gives the validation loss), the string ``"synthetic"`` for
-        :class:`SyntheticSource`, or any source object.
+        when present, gives the validation set), the string ``"synthetic"`` for
+        :class:`SyntheticSource`, any source object, or a list of these trained on
+        together (validation on the first one with a 'val' split).
     out_dir : path
         Where checkpoints and the log go.
     steps, epochs : int, float
@@ -303,11 +412,19 @@ def train(
 
     from .checkpoint import load_checkpoint, save_checkpoint
     from .completer import DEFAULT_PRIOR_T
-    from .diffusion import Schedule, training_loss
+    from .diffusion import WEIGHTINGS, Schedule, loss_weights, training_loss
     from .model import SPVDConfig, SPVDUNet
 
     opts = replace(options) if options is not None else TrainOptions()
     t_start = time.perf_counter()
+    if opts.loss_weight not in WEIGHTINGS:
+        raise InputError(
+            f"unknown loss weighting {opts.loss_weight!r}; known: {', '.join(WEIGHTINGS)}"
+        )
+    if not 0.0 <= opts.cond_drop < 1.0:
+        raise InputError(f"cond_drop must be in [0, 1), got {opts.cond_drop}")
+    if not 0.0 <= opts.ema_decay < 1.0:
+        raise InputError(f"ema_decay must be in [0, 1), got {opts.ema_decay}")
     if batch_size < 1:
         raise InputError(f"batch_size must be >= 1, got {batch_size}")
     if not lr > 0:
@@ -331,7 +448,8 @@ def train(
 
     start = 0
     prior_time = 0.0
-    opt_state = None
+    opt_state = ema_state = None
+    ema_updates = 0
     if resume and last_path.exists():
         ck = load_checkpoint(last_path, device=device, with_optimizer=True)
         if config is not None and config.to_json() != ck.config.to_json():
@@ -341,8 +459,9 @@ def train(
             )
         model = ck.model
         start = ck.step
-        opt_state = ck.optimizer_state
+        opt_state, ema_state = ck.optimizer_state, ck.ema_state
         prior_time = _train_time(ck)
+        ema_updates = int(_extra(ck).get("ema_updates", 0)) if ema_state is not None else 0
         opts.lam, opts.scale = ck.lam, ck.scale
     elif init is not None:
         ck = load_checkpoint(init, device=device)
@@ -365,6 +484,21 @@ def train(
             raise CheckpointError(f"{last_path}: optimizer state does not fit ({exc})") from None
     cfg = model.config
     schedule = Schedule(cfg.T, cfg.beta_start, cfg.beta_end)
+    if opts.loss_weight == "edm" and cfg.sigma_data is None:
+        raise InputError(
+            "the 'edm' loss weighting needs a model with sigma_data (a preconditioned head)"
+        )
+    ema = None
+    if opts.ema_decay > 0:
+        # A run from before the EMA (or a fine-tune) starts the average at its weights.
+        ema = EMA(model, opts.ema_decay, ema_updates)
+        if ema_state is not None:
+            try:
+                ema.model.load_state_dict(ema_state, strict=True)
+            except RuntimeError as exc:
+                first = str(exc).strip().splitlines()[0]
+                raise CheckpointError(f"{last_path}: EMA weights do not fit ({first})") from None
+    shipped = ema.model if ema is not None else model
 
     # A fixed validation set with fixed t and noise: a low-variance number to compare.
     val = None
@@ -379,21 +513,77 @@ def train(
         vn = torch.randn(
             (len(exs), opts.n_points, 3), generator=torch.Generator().manual_seed(seed)
         )
-        val = (exs, vt, vn)
+        # Raw (cloud, surface) pairs, not augmented: completed as a user's clouds are.
+        crng = np.random.default_rng([seed, 999_979])
+        n_c = min(opts.val_chamfer_samples, len(vsrc))
+        if isinstance(vsrc, DatasetSource):  # every truncation level, spread over records
+            from tactilekit.evaluation import sample_order
 
-    def validate() -> float:
-        model.eval()
-        exs, vt, vn = val
-        losses = []
+            picks = sample_order(vsrc.dataset, n_c)
+        else:
+            picks = np.linspace(0, len(vsrc) - 1, n_c).round().astype(int)
+        clouds = []
+        for i in picks:
+            cloud, gt, _ = vsrc.get(int(i), crng)
+            try:
+                check_cloud(cloud)
+            except InputError:
+                continue
+            clouds.append((cloud, np.asarray(gt, np.float64)))
+        val = (exs, vt, vn, clouds)
+
+    def val_loss_of(net: Any) -> tuple[float, float]:
+        """The training objective and the plain epsilon MSE (comparable across
+        weightings and with older runs) on the fixed set."""
+        was_training = net.training
+        net.eval()
+        exs, vt, vn, _ = val
+        w = loss_weights(schedule, vt, opts.loss_weight, opts.snr_gamma, cfg.sigma_data)
+        per_sample = []
         with torch.no_grad():
             for i in range(0, len(exs), batch_size):
                 x0, cp, cn, cb = collate(exs[i : i + batch_size], device)
                 tt = vt[i : i + batch_size].to(device)
                 noise = vn[i : i + batch_size].to(device)
-                pred = model(schedule.q_sample(x0, tt, noise), tt, cp, cn, cb)
-                losses.append(float(((pred - noise) ** 2).mean()) * len(tt))
-        model.train()
-        return sum(losses) / len(exs)
+                pred = net(schedule.q_sample(x0, tt, noise), tt, cp, cn, cb)
+                per_sample.append(((pred - noise) ** 2).mean(dim=(1, 2)).double().cpu())
+        net.train(was_training)
+        mse = torch.cat(per_sample)
+        return float((w * mse).mean()), float(mse.mean())
+
+    def val_chamfer() -> float | None:
+        """Mean Chamfer (mm) of the saved weights, sampled from noise, on the fixed clouds."""
+        from tactilekit.geometry.metrics import chamfer_distance
+
+        from .completer import SPVDCompleter
+
+        if not val[3]:
+            return None
+        comp = SPVDCompleter(
+            model_path, steps=opts.val_steps, device=str(device), eta=0.0, prior="none"
+        )
+        d = []
+        for k, (cloud, gt) in enumerate(val[3]):
+            rng_k = np.random.default_rng([seed, 7, k])
+            d.append(chamfer_distance(comp.complete(cloud, opts.n_points, rng=rng_k).points, gt))
+        return 1000.0 * float(np.mean(d))
+
+    def validate(step: int) -> dict[str, Any]:
+        loss, loss_eps = val_loss_of(shipped)
+        rec: dict[str, Any] = {"val_loss": loss, "val_loss_eps": loss_eps}
+        if ema is not None:
+            rec["val_loss_raw"] = val_loss_of(model)[0]
+        save(step)  # the Chamfer is of the weights on disk, and they are kept if best
+        tv = time.perf_counter()
+        cd = val_chamfer()
+        if cd is not None:
+            rec["val_chamfer_mm"] = cd
+            rec["val_chamfer_time_s"] = time.perf_counter() - tv
+            best = _best_chamfer(log_path)
+            if best is None or cd < best:
+                _copy_atomic(model_path, out / BEST)
+                rec["best"] = True
+        return rec
 
     meta_extra = {
         "seed": seed,
@@ -402,9 +592,7 @@ def train(
         "total_steps": total,
         "options": {k: v for k, v in asdict(opts).items() if k != "device"},
         "init": None if init is None else str(init),
-        "data": str(dataset_root)
-        if isinstance(dataset_root, (str, Path))
-        else type(source).__name__,
+        "data": _describe(dataset_root, source),
     }
     sampler = {"steps": opts.sampler_steps, "eta": opts.sampler_eta, "clip_x0": opts.clip_x0}
     if opts.sampler_prior is not None:
@@ -414,9 +602,11 @@ def train(
 
     def save(step: int) -> None:
         meta_extra["train_time"] = prior_time + time.perf_counter() - t_start
+        meta_extra["ema_updates"] = ema.updates if ema is not None else 0
+        meta_extra["weights"] = "ema" if ema is not None else "train"
         kw = dict(lam=opts.lam, scale=opts.scale, step=step, sampler=sampler, extra=meta_extra)
-        save_checkpoint(last_path, model, optimizer=optimizer, **kw)
-        save_checkpoint(model_path, model, **kw)
+        save_checkpoint(last_path, model, optimizer=optimizer, ema=ema.model if ema else None, **kw)
+        save_checkpoint(model_path, shipped, **kw)
 
     def log(record: dict[str, Any]) -> None:
         history.append(record)
@@ -426,12 +616,20 @@ def train(
             progress(dict(record, total=total))
 
     window: list[float] = []
-    last_loss, val_loss = float("nan"), None
+    last_loss, val_loss, val_cd = float("nan"), None, None
     step = start
     if start < total:
-        rec = {"event": "resume" if start else "start", "step": start, "time": prior_time}
+        rec = {
+            "event": "resume" if start else "start",
+            "data": meta_extra["data"],
+            "step": start,
+            "time": prior_time,
+            "wall": time.time(),
+            "samples": start * batch_size,
+        }
         if val is not None and start == 0:
-            rec["val_loss"] = val_loss = validate()
+            rec.update(validate(0))
+            val_loss, val_cd = rec["val_loss"], rec.get("val_chamfer_mm")
         log(rec)
     n_src = len(source)
     while step < total:
@@ -449,10 +647,23 @@ def train(
         for group in optimizer.param_groups:
             group["lr"] = cur_lr
 
+        if opts.cond_drop > 0:
+            drop = np.random.default_rng([seed, 2, step]).random(batch_size) < opts.cond_drop
+            cp, cn, cb = drop_condition(cp, cn, cb, drop)
+
         def denoise(x, t, cp=cp, cn=cn, cb=cb):
             return model(x, t, cp, cn, cb)
 
-        loss = training_loss(denoise, schedule, x0, generator=gen, t_max=opts.t_max)
+        loss = training_loss(
+            denoise,
+            schedule,
+            x0,
+            generator=gen,
+            t_max=opts.t_max,
+            weighting=opts.loss_weight,
+            gamma=opts.snr_gamma,
+            sigma_data=cfg.sigma_data,
+        )
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         gnorm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), opts.grad_clip))
@@ -460,9 +671,12 @@ def train(
         if not math.isfinite(loss_value):
             raise ExecutionError(f"training diverged at step {step} (loss {loss_value})")
         optimizer.step()
+        if ema is not None:
+            ema.update(model)
         step += 1
         window.append(loss_value)
-        if step % opts.log_every == 0 or step == total:
+        validating = val is not None and (step % opts.val_every == 0 or step == total)
+        if step % opts.log_every == 0 or step == total or validating:
             last_loss = float(np.mean(window))
             window = []
             rec = {
@@ -470,13 +684,15 @@ def train(
                 "loss": last_loss,
                 "lr": cur_lr,
                 "time": prior_time + time.perf_counter() - t_start,
+                "wall": time.time(),
+                "samples": step * batch_size,
                 "grad_norm": gnorm,
             }
-            if val is not None and (step % opts.val_every == 0 or step == total):
-                val_loss = validate()
-                rec["val_loss"] = val_loss
+            if validating:
+                rec.update(validate(step))
+                val_loss, val_cd = rec["val_loss"], rec.get("val_chamfer_mm", val_cd)
             log(rec)
-        if step % opts.save_every == 0 or step == total:
+        if (step % opts.save_every == 0 or step == total) and not validating:
             save(step)
     if step > start and (step % opts.save_every != 0 and step != total):
         save(step)  # stopped by max_time between saves
@@ -493,4 +709,36 @@ def train(
         log_path=log_path,
         elapsed=time.perf_counter() - t_start,
         history=history,
+        val_chamfer_mm=val_cd,
     )
+
+
+def _extra(ck: Any) -> dict[str, Any]:
+    return json.loads(ck.metadata.get("extra", "{}"))
+
+
+def _describe(data: Any, source: Any) -> Any:
+    if isinstance(data, (list, tuple)):
+        return [_describe(d, None) for d in data]
+    return str(data) if isinstance(data, (str, Path)) else type(source or data).__name__
+
+
+def _best_chamfer(log_path: Path) -> float | None:
+    """The lowest validation Chamfer logged so far (the log survives resumes)."""
+    if not log_path.exists():
+        return None
+    best = None
+    for line in log_path.read_text().splitlines():
+        try:
+            cd = json.loads(line).get("val_chamfer_mm")
+        except json.JSONDecodeError:
+            continue  # a line cut short by a kill
+        if cd is not None and (best is None or cd < best):
+            best = cd
+    return best
+
+
+def _copy_atomic(src: Path, dst: Path) -> None:
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
+    shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)

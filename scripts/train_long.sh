@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The long background SPVD run of issue 12, started or resumed with one command:
+#
+#   scripts/train_long.sh            # (re)start in the background, survives the shell
+#   tail -f runs/train-long/train.log
+#   kill "$(cat runs/train-long/pid)"   # stop; rerunning this script resumes from the
+#                                       # last save (every 50 steps, ~1.5 min)
+#
+# It first builds the datasets (resumable `tactilekit generate`; a no-op once complete),
+# then trains with one CPU thread (the machine's other core is shared). Extra arguments
+# go to scripts/train_long.py (e.g. --max-time-h 8).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=runs/train-long
+mkdir -p "$OUT"
+if [ -f "$OUT/pid" ] && kill -0 "$(cat "$OUT/pid")" 2>/dev/null; then
+    echo "already running: pid $(cat "$OUT/pid") (log $OUT/train.log)" >&2
+    exit 1
+fi
+export OMP_WAIT_POLICY=PASSIVE OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+TK=.venv/bin/tactilekit
+nohup setsid bash -c "
+    $TK generate --out data/primitives -j 1 -q &&
+    $TK generate --out data/primitives-3modes --train 50 --val 0 --test 0 --seed 1 \
+        --modes grasp,grazing,rolling -j 1 -q &&
+    exec .venv/bin/python scripts/train_long.py --out $OUT $*
+" >>"$OUT/train.log" 2>&1 </dev/null &
+echo $! >"$OUT/pid"
+echo "started: pid $! (log $OUT/train.log, curve $OUT/train.jsonl)"
