@@ -5,9 +5,22 @@ kinds; the registry refuses a class that is not a subclass of the kind's interfa
 leaves an abstract method unimplemented, so a broken plugin fails at registration
 rather than mid-episode.
 
-Frames: the world is the robot base frame, z up. The *palm frame* of a gripper has
-z along the palm normal (pointing out of the palm, towards what it touches), x along
-the gripper axis (towards the fingertips) and y = z cross x, the palm's lateral axis.
+Frames: the world is the robot base frame, z up. The *palm frame* of a gripper
+(:meth:`Gripper.palm_frame`) is the frame the explorer aims, a right-handed rigid frame:
+
+- z is the approach direction: out of the gripper's touching side, towards what it
+  touches (a hand's palm normal; a parallel jaw's own axis).
+- x lies across z along the gripper's long axis where it has one (a hand: towards the
+  fingertips); palm rolling rolls about x and pitches about y. A gripper that approaches
+  along its own axis picks any x across it (the parallel jaw: y = jaw travel,
+  x = y cross z). y = z cross x. Yaw about z is the explorer's choice
+  (:func:`tactilekit.transforms.facing_frame`).
+- The origin is the aim point: where the target surface point is when the gripper has
+  arrived. With a tactile palm it lies on the palm's tactile face, in the middle of the
+  array; a jaw's lies midway between its pads. Candidate poses put the origin a
+  standoff (5 cm by default) from the target along -z and approach along +z, so any
+  part that sticks out in front of the origin (the Inspire hand's open thumb about
+  15 mm, the jaw tips 25 mm) starts that much closer.
 """
 
 from __future__ import annotations
@@ -119,7 +132,13 @@ class Gripper(ABC):
 
     @abstractmethod
     def palm_frame(self) -> np.ndarray:
-        """(4, 4) float64: the palm frame in the gripper's root link frame."""
+        """(4, 4) float64: the palm frame in the gripper's root link frame.
+
+        z = the approach direction, out of the touching side; x = the long axis across
+        it (a hand: towards the fingertips); y = z cross x; the origin is the aim point
+        (on the tactile palm's face, or between a jaw's pads). The module docstring has
+        the full rule; :func:`tactilekit.testing.check_gripper` enforces what it can.
+        """
 
     @abstractmethod
     def finger_groups(self) -> list[FingerGroup]:

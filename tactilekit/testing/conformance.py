@@ -37,9 +37,31 @@ def _rigid(T: np.ndarray, what: str) -> None:
     assert np.allclose(T[3], [0, 0, 0, 1]), f"{what} last row must be 0 0 0 1"
 
 
+def _check_palm(gripper: Gripper, root: str) -> None:
+    """A tactile palm faces along palm z and carries the palm frame's origin."""
+    tax = gripper.taxels()
+    P = np.asarray(gripper.palm_frame(), dtype=float)
+    # taxels live in their link's frame, and palm_frame() is in the root link's frame
+    on_root = np.asarray(tax.links) == root
+    local_n = np.asarray(tax.normals, float)[on_root] @ P[:3, :3]
+    local_p = (np.asarray(tax.positions, float)[on_root] - P[:3, 3]) @ P[:3, :3]
+    facing = local_n[:, 2] > np.cos(np.deg2rad(25.0))
+    assert facing.any(), (
+        "a gripper with the 'palm' capability needs taxels on its root link "
+        f"{root!r} whose normals point along palm_frame() z (the palm normal)"
+    )
+    gap = float(np.median(local_p[facing, 2]))
+    assert abs(gap) < 2e-3, (
+        "palm_frame()'s origin must lie on the palm's tactile face (the standoff is "
+        f"measured from it); the palm taxels sit {gap * 1e3:.1f} mm from its z = 0 plane"
+    )
+
+
 def check_gripper(gripper: Gripper) -> None:
     """The URDF loads in pybullet, finger groups and taxels refer to its joints and links,
-    frames are rigid transforms, taxel normals are unit vectors."""
+    frames are rigid, right-handed transforms, taxel normals are unit vectors, and a
+    gripper with a tactile palm (capability ``palm``) follows the palm-frame rule: palm
+    taxels on the root link face along palm z and the origin lies on their face."""
     import pybullet as p
 
     assert isinstance(gripper, Gripper), "a gripper must subclass tactilekit.interfaces.Gripper"
@@ -58,7 +80,8 @@ def check_gripper(gripper: Gripper) -> None:
                 body = p.loadURDF(path, useFixedBase=True, physicsClientId=client)
             except p.error as exc:
                 raise AssertionError(f"urdf() does not load in pybullet: {exc}") from None
-        joints, links = {}, {p.getBodyInfo(body, physicsClientId=client)[0].decode()}
+        root = p.getBodyInfo(body, physicsClientId=client)[0].decode()
+        joints, links = {}, {root}
         for i in range(p.getNumJoints(body, physicsClientId=client)):
             info = p.getJointInfo(body, i, physicsClientId=client)
             joints[info[1].decode()] = (info[8], info[9])
@@ -91,6 +114,8 @@ def check_gripper(gripper: Gripper) -> None:
     assert tax.sensor_ids.min() >= 0 and tax.sensor_ids.max() < len(tax.sensor_names), (
         "sensor_ids must index sensor_names"
     )
+    if "palm" in gripper.capabilities:
+        _check_palm(gripper, root)
 
 
 def sphere_patch_cloud(
