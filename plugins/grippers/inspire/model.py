@@ -461,40 +461,22 @@ def build_model() -> HandModel:
             r_hi,
             **lim,
         ),
-        joint(
-            "thumb_bend_joint",
-            "thumb_base",
-            "thumb_proximal",
-            make_pose(t=(0, 0, THUMB_SEGMENTS[0])),
-            (0, 1, 0),
-            "revolute",
-            b_lo,
-            b_hi,
-            **lim,
-        ),
-        joint(
+    ]
+    # Three flexion joints about their links' +y, each a segment along the one before.
+    flexion = (
+        ("thumb_bend_joint", "thumb_base", "thumb_proximal", b_lo, b_hi),
+        (
             "thumb_intermediate_joint",
             "thumb_proximal",
             "thumb_intermediate",
-            make_pose(t=(0, 0, THUMB_SEGMENTS[1])),
-            (0, 1, 0),
-            "revolute",
             0.0,
             THUMB_INTERMEDIATE_LIMIT,
-            **lim,
         ),
-        joint(
-            "thumb_distal_joint",
-            "thumb_intermediate",
-            "thumb_distal",
-            make_pose(t=(0, 0, THUMB_SEGMENTS[2])),
-            (0, 1, 0),
-            "revolute",
-            0.0,
-            THUMB_DISTAL_LIMIT,
-            **lim,
-        ),
-    ]
+        ("thumb_distal_joint", "thumb_intermediate", "thumb_distal", 0.0, THUMB_DISTAL_LIMIT),
+    )
+    for segment, (name, parent, child, lo, hi) in zip(THUMB_SEGMENTS, flexion, strict=False):
+        origin = make_pose(t=(0.0, 0.0, segment))
+        joints.append(joint(name, parent, child, origin, (0, 1, 0), "revolute", lo, hi, **lim))
     groups.append(
         FingerGroup(
             "thumb_bend",
