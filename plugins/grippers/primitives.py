@@ -14,14 +14,24 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
-from lxml import etree
 
 from tactilekit.transforms import make_pose
 
+if TYPE_CHECKING:
+    import yourdfpy
+
 __all__ = ["Box", "Cylinder", "Sphere", "build_urdf", "joint", "link", "link_poses", "urdf_text"]
+
+
+def _urdf_lib():
+    # Deferred: yourdfpy imports trimesh (a quarter of a second), which listing the
+    # plugins should not pay for; the first model built pays it instead.
+    import yourdfpy
+
+    return yourdfpy
 
 
 def _identity() -> np.ndarray:
@@ -64,7 +74,8 @@ class Box:
         return mass / 12.0 * np.diag([y * y + z * z, x * x + z * z, x * x + y * y])
 
     def geometry(self) -> yourdfpy.Geometry:
-        return yourdfpy.Geometry(box=yourdfpy.Box(size=_tidy(self.size)))
+        y = _urdf_lib()
+        return y.Geometry(box=y.Box(size=_tidy(self.size)))
 
 
 @dataclass(frozen=True)
@@ -85,10 +96,9 @@ class Cylinder:
         return np.diag([side, side, mass * r2 / 2.0])
 
     def geometry(self) -> yourdfpy.Geometry:
-        return yourdfpy.Geometry(
-            cylinder=yourdfpy.Cylinder(
-                radius=float(_tidy(self.radius)), length=float(_tidy(self.length))
-            )
+        y = _urdf_lib()
+        return y.Geometry(
+            cylinder=y.Cylinder(radius=float(_tidy(self.radius)), length=float(_tidy(self.length)))
         )
 
 
@@ -107,7 +117,8 @@ class Sphere:
         return np.eye(3) * (0.4 * mass * self.radius**2)
 
     def geometry(self) -> yourdfpy.Geometry:
-        return yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=float(_tidy(self.radius))))
+        y = _urdf_lib()
+        return y.Geometry(sphere=y.Sphere(radius=float(_tidy(self.radius))))
 
 
 Shape = Box | Cylinder | Sphere
@@ -156,6 +167,7 @@ def link(
     inertia : (3, 3) float64, optional
         Use this tensor (about the inertial frame) instead of the shapes' one.
     """
+    yourdfpy = _urdf_lib()
     com, tensor = _inertial(shapes, mass, inertial_at_origin)
     if inertia is not None:
         tensor = np.asarray(inertia, np.float64)
@@ -194,6 +206,7 @@ def joint(
 ) -> yourdfpy.Joint:
     """A yourdfpy joint; ``origin`` is the child frame in the parent frame at q = 0,
     ``axis`` a (3,) unit vector in the child frame; a fixed joint gets no axis or limit."""
+    yourdfpy = _urdf_lib()
     movable = kind != "fixed"
     return yourdfpy.Joint(
         name=name,
@@ -226,6 +239,7 @@ def build_urdf(
         raise ValueError(
             f"URDF model {name!r}: joints name missing links {missing} or links repeat"
         )
+    yourdfpy = _urdf_lib()
     robot = yourdfpy.Robot(name=name, links=list(links), joints=list(joints))
     checked = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
     if not checked.validate():
@@ -235,6 +249,8 @@ def build_urdf(
 
 def urdf_text(model: yourdfpy.URDF) -> str:
     """URDF XML of ``model``, one element per line."""
+    from lxml import etree  # yourdfpy's own XML library
+
     body = etree.tostring(model.write_xml(), pretty_print=True, encoding="unicode")
     return '<?xml version="1.0"?>\n' + body
 

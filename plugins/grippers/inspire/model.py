@@ -29,14 +29,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
 
 from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
 from tactilekit.transforms import axis_angle, make_pose
 
 from ..primitives import Box, Cylinder, build_urdf, joint, link, link_poses, urdf_text
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 # ------------------------------------------------------------------ dimensions (m, rad)
 

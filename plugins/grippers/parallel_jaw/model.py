@@ -20,14 +20,17 @@ Root frame (the mounting face, on tool0 without an adapter), seen from -x (+y on
 from __future__ import annotations
 
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
 
 from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
 from tactilekit.transforms import make_pose
 
 from ..primitives import Box, Cylinder, build_urdf, joint, link, urdf_text
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 STROKE = 0.085  # m, jaws fully open: 85 mm between the pads
 COUPLING = (0.0375, 0.0135)  # radius, height, m
