@@ -71,7 +71,7 @@ def read_cloud(path: str | Path) -> TactileCloud:
     """A tactile cloud from a PLY (x y z [nx ny nz]) or NPZ (points [, normals]) file.
 
     Missing normals are zeros; completers estimate them (see
-    :func:`tactilekit.completion.prepare_cloud`).
+    :func:`tactilekit.completion.checked_cloud`).
     """
     path = Path(path)
     if not path.is_file():
@@ -96,10 +96,7 @@ def read_cloud(path: str | Path) -> TactileCloud:
             raise InputError(f"cannot read {path}: {exc}") from None
         if "points" not in d:
             raise InputError(f"{path}: an NPZ cloud needs a 'points' array (n, 3)")
-        if "normals" not in d:
-            d["normals"] = np.zeros_like(np.asarray(d["points"], np.float64))
-        known = {"points", "normals", "pressure", "sensor_ids", "taxel_ids", "interaction", "time"}
-        return TactileCloud.from_dict({k: v for k, v in d.items() if k in known})
+        return TactileCloud.from_dict(d)  # other arrays in the file are ignored
     raise InputError(f"{path}: unsupported point-cloud format {suffix!r}; use .ply or .npz")
 
 

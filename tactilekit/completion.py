@@ -1,18 +1,27 @@
-"""What every completer needs before it predicts: a checked cloud and its normals.
+"""What every completer needs around its prediction: a checked cloud, counts, an rng,
+and a check of the output.
 
-Completers share these checks so a bad cloud gets the same clear one-line
-:class:`~tactilekit.errors.InputError` whichever model is behind ``--completer``.
+:meth:`tactilekit.interfaces.Completer.complete` runs these for every completer, so a
+bad cloud gets the same clear one-line :class:`~tactilekit.errors.InputError` whichever
+model is behind ``--completer``, and a broken completer's output a
+:class:`~tactilekit.errors.PluginError` naming it.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import InputError
-from .types import TactileCloud
+from .errors import InputError, PluginError
+from .types import Belief, TactileCloud
 
 MIN_POINTS = 3
+#: Contacts closer than this are one contact read twice, m (0.1 mm).
+MERGE_RADIUS = 1e-4
+#: The seed of the generator :meth:`Completer.complete` makes when given none.
+DEFAULT_SEED = 0
 #: Extents a tactile cloud of a graspable object can have, m.
 MIN_EXTENT, MAX_EXTENT = 1e-3, 5.0
 
@@ -51,39 +60,33 @@ def estimate_normals(points: np.ndarray, k: int = 12) -> np.ndarray:
     return normals * sign[:, None]
 
 
-def prepare_cloud(cloud: TactileCloud) -> tuple[np.ndarray, np.ndarray]:
-    """Checked, de-duplicated contact points and unit normals of ``cloud``.
+def checked_cloud(cloud: TactileCloud) -> TactileCloud:
+    """``cloud`` checked, with merged duplicate contacts and unit normals.
 
-    Duplicate contacts (one taxel read at several instants) are merged. Missing normals
-    (zero rows, as from a file without normals) are estimated from the cloud.
-
-    Returns
-    -------
-    points : (m, 3) float64
-    normals : (m, 3) float64
+    Contacts within :data:`MERGE_RADIUS` of an earlier one (the same place read at
+    several instants or by two taxels) are merged, the first reading kept. Missing
+    normals (zero rows, as from a file without normals) are estimated from the cloud.
 
     Raises
     ------
     InputError
-        Empty cloud, NaN or infinite points or normals, fewer than 3 distinct points,
-        or a bounding box outside 1 mm .. 5 m across (wrong units?).
+        Not a TactileCloud, an empty cloud, NaN or infinite points or normals, fewer
+        than 3 distinct points, or a bounding box outside 1 mm .. 5 m across (wrong
+        units?).
     """
     if not isinstance(cloud, TactileCloud):
         raise InputError(f"a completer takes a TactileCloud, got {type(cloud).__name__}")
     n = len(cloud)
     if n == 0:
         raise InputError("the tactile cloud is empty: nothing has been touched yet")
-    pts, nrm = cloud.points, cloud.normals
-    bad = int((~np.isfinite(pts)).any(axis=1).sum())
+    bad = int((~np.isfinite(cloud.points)).any(axis=1).sum())
     if bad:
         raise InputError(f"the tactile cloud has {bad} point(s) with NaN or infinite coordinates")
-    bad = int((~np.isfinite(nrm)).any(axis=1).sum())
+    bad = int((~np.isfinite(cloud.normals)).any(axis=1).sum())
     if bad:
         raise InputError(f"the tactile cloud has {bad} normal(s) with NaN or infinite values")
-    # Merge contacts closer than 0.1 mm: the same taxel read at several instants.
-    _, first = np.unique(np.round(pts / 1e-4).astype(np.int64), axis=0, return_index=True)
-    first = np.sort(first)
-    pts, nrm = pts[first], nrm[first]
+    merged = cloud.merge(MERGE_RADIUS)
+    pts, nrm = merged.points, merged.normals
     m = len(pts)
     if n == 1:
         raise InputError(
@@ -112,4 +115,67 @@ def prepare_cloud(cloud: TactileCloud) -> tuple[np.ndarray, np.ndarray]:
     if missing.any():
         nrm = np.where(missing[:, None], estimate_normals(pts), nrm)
         length = np.linalg.norm(nrm, axis=1)
-    return pts, nrm / length[:, None]
+    merged.normals = nrm / length[:, None]
+    return merged
+
+
+def prepare_cloud(cloud: TactileCloud) -> tuple[np.ndarray, np.ndarray]:
+    """The points and unit normals of :func:`checked_cloud` (same checks and errors).
+
+    Returns
+    -------
+    points : (m, 3) float64
+    normals : (m, 3) float64
+    """
+    checked = checked_cloud(cloud)
+    return checked.points, checked.normals
+
+
+def check_count(value: Any, name: str, most: int) -> int:
+    """``value`` as an int in 1..``most``, else an :class:`~tactilekit.errors.InputError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{name} must be an integer, got {value!r}")
+    if not 1 <= int(value) <= most:
+        raise InputError(f"{name} must be in 1..{most}, got {value}")
+    return int(value)
+
+
+def make_rng(rng: np.random.Generator | int | None) -> np.random.Generator:
+    """A generator from a Generator (used as is), an int seed, or None (seed 0)."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None:
+        return np.random.default_rng(DEFAULT_SEED)
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        return np.random.default_rng(int(rng))
+    raise InputError(f"rng must be a numpy Generator, an int seed or None, got {rng!r}")
+
+
+def check_belief(belief: Any, completer: str, n_points: int, n_samples: int) -> Belief:
+    """Refuse a completer's output that is not what :meth:`Completer.complete` promises.
+
+    Raises
+    ------
+    PluginError
+        Not a Belief, other than ``n_points`` points (or ``n_samples`` samples), or
+        non-finite values: a bug of the completer, not of the input.
+    """
+    label = f"completer {completer!r}"
+    if not isinstance(belief, Belief):
+        raise PluginError(f"{label} returned {type(belief).__name__}, not a Belief")
+    if belief.points.shape != (n_points, 3):
+        raise PluginError(
+            f"{label} returned {belief.points.shape[0]} points, {n_points} were asked for"
+        )
+    want = (n_samples, n_points, 3)
+    if n_samples > 1 and (belief.samples is None or belief.samples.shape != want):
+        got = None if belief.samples is None else belief.samples.shape
+        raise PluginError(f"{label} returned samples of shape {got}, expected {want}")
+    for field_name in ("points", "normals", "samples", "variance"):
+        value = getattr(belief, field_name)
+        if value is not None and not np.isfinite(value).all():
+            bad = int((~np.isfinite(value)).reshape(len(value), -1).any(axis=1).sum())
+            raise PluginError(
+                f"{label} returned NaN or infinite values in {bad} of {len(value)} {field_name}"
+            )
+    return belief

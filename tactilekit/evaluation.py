@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -37,16 +36,18 @@ def evaluate_completer(
     limit: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """One row per (record, truncation) sample: Chamfer (mm, normalised), F-score, time."""
+    """One row per (record, truncation) sample: Chamfer (mm, normalised), F-score, time.
+
+    ``time_s`` is the completion's own ``Belief.info["time_s"]`` (the whole
+    :meth:`~tactilekit.interfaces.Completer.complete` call).
+    """
     from .geometry.metrics import chamfer_distance, fscore, normalized_chamfer
 
     order = sample_order(dataset, limit)
     rows = []
     for k, i in enumerate(order):
         cloud, rec, level = dataset.sample(int(i))
-        t0 = time.perf_counter()
         belief = completer.complete(cloud, n_points=n_points, n_samples=1, rng=rng)
-        dt = time.perf_counter() - t0
         gt = np.asarray(rec.gt_points, np.float64)
         f, p, r = fscore(belief.points, gt, threshold)
         rows.append(
@@ -60,7 +61,7 @@ def evaluate_completer(
                 "fscore": f,
                 "precision": p,
                 "recall": r,
-                "time_s": dt,
+                "time_s": belief.info["time_s"],
             }
         )
         if progress:

@@ -25,6 +25,9 @@ Frames: the world is the robot base frame, z up. The *palm frame* of a gripper
 
 from __future__ import annotations
 
+import functools
+import time
+import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -275,22 +278,173 @@ class ContactMode(ABC):
 
 
 class Completer(ABC):
-    """Turns a sparse tactile cloud into a dense predicted shape."""
+    """Turns a sparse tactile cloud into a dense predicted shape.
+
+    A completer implements :meth:`_predict`. :meth:`complete`, which callers use, is
+    the same for every completer: it checks the counts and the cloud (a one-line
+    :class:`~tactilekit.errors.InputError` for bad input), merges contacts closer than
+    0.1 mm, estimates missing normals, makes the generator, times the call, calls
+    ``_predict``, checks its output (a :class:`~tactilekit.errors.PluginError` naming
+    the completer when it is malformed) and fills the standard ``Belief.info`` keys.
+
+    A completer written for plugin API 1.0 that overrides ``complete`` and has no
+    ``_predict`` keeps working until API 2.0, with a ``DeprecationWarning`` at class
+    definition; its own ``complete`` runs unchanged and the standard keys it does not
+    set are added.
+
+    ``Belief.info`` keys (docs/plugins.md has the same table):
+
+    =================== ===== ============ ==============================================
+    key                 unit  set by       meaning
+    =================== ===== ============ ==============================================
+    completer           -     base class   the completer's name
+    time_s              s     base class   wall time of the whole ``complete`` call
+    n_input             -     base class   contacts in the cloud as given
+    n_distinct          -     base class   contacts left after merging (what
+                                           ``_predict`` gets)
+    n_points            -     base class   points per sample asked for
+    n_samples           -     base class   samples asked for
+    radius_m            m     gpis         radius of the spherical prior mean
+    converged_fraction  -     gpis         candidates that reached the zero level
+    scales_m            m     superquadric the three semi-axes of sample 0's fit
+    exponents           -     superquadric the shape exponents (e1, e2)
+    centre_m            m     superquadric the fit's centre, world frame
+    checkpoint          -     spvd         path of the weights
+    train_step          -     spvd         training step of the weights
+    device              -     spvd         torch device that sampled
+    steps, eta          -     spvd         DDIM steps and eta
+    prior, prior_t      -     spvd         the seeding completer and its diffusion
+                                           step (None without a prior)
+    prior_time_s        s     spvd         the prior's own ``time_s`` (0 without)
+    sampling_time_s     s     spvd         the denoising loop alone
+    time_per_step_s     s     spvd         ``sampling_time_s / steps``
+    n_contacts          -     spvd         contacts the model was conditioned on
+                                           (subsampled beyond 4096)
+    normalization       -     spvd         mean (m), scale (m), lambda, kind
+    seed                -     spvd         the torch seed drawn from ``rng``
+    =================== ===== ============ ==============================================
+
+    The base class sets its keys after ``_predict`` returns, so they replace a value a
+    subclass put there.
+    """
 
     name: ClassVar[str] = ""
+    #: The most points per sample, and samples, one call may ask for.
+    max_points: ClassVar[int] = 100_000
+    max_samples: ClassVar[int] = 64
 
-    @abstractmethod
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        predict = cls._predict
+        old_style = getattr(predict, "__isabstractmethod__", False) or getattr(
+            predict, "legacy_complete", False
+        )
+        if "complete" in cls.__dict__ and old_style:
+            warnings.warn(
+                f"{cls.__module__}.{cls.__qualname__} overrides Completer.complete: implement"
+                " _predict(cloud, n_points, n_samples, rng) instead (overriding complete"
+                " stops working with plugin API 2.0)",
+                DeprecationWarning,
+                stacklevel=3,  # the class statement (this, then ABCMeta.__new__)
+            )
+            cls._predict, cls.complete = _legacy_methods(cls.__dict__["complete"])
+
     def complete(
         self,
         cloud: TactileCloud,
         n_points: int = 2048,
         n_samples: int = 1,
-        rng: np.random.Generator | None = None,
+        rng: np.random.Generator | int | None = None,
     ) -> Belief:
-        """Predict ``n_points`` surface points (world frame) from ``cloud``.
+        """Predict ``n_points`` surface points (world frame, m) from ``cloud``.
 
-        With ``n_samples`` > 1 the belief carries all samples, drawn in one batch.
+        Parameters
+        ----------
+        cloud : TactileCloud
+            The measured contacts, at least 3 distinct; zero normals are estimated.
+        n_points : int
+            Points per sample, 1 .. ``max_points``.
+        n_samples : int
+            Samples, drawn in one batch, 1 .. ``max_samples``.
+        rng : numpy.random.Generator, int or None
+            The randomness: a generator is used as is, an int seeds one, None is seed
+            0, so the same call gives the same belief.
+
+        Returns
+        -------
+        Belief
+            ``points`` (n_points, 3) float64 (the first sample); ``samples``
+            (n_samples, n_points, 3) float64 when n_samples > 1; ``info`` with the
+            keys in the class's table.
+
+        Raises
+        ------
+        InputError
+            A bad cloud (empty, NaN or infinite, fewer than 3 distinct points, outside
+            1 mm .. 5 m across) or bad counts.
+        PluginError
+            The completer returned a malformed or non-finite belief.
         """
+        from .completion import check_belief, check_count, checked_cloud, make_rng
+
+        t0 = time.perf_counter()
+        n_points = check_count(n_points, "n_points", self.max_points)
+        n_samples = check_count(n_samples, "n_samples", self.max_samples)
+        checked = checked_cloud(cloud)
+        label = self.name or type(self).__name__
+        belief = self._predict(checked, n_points, n_samples, make_rng(rng))
+        check_belief(belief, label, n_points, n_samples)
+        belief.info.update(
+            completer=label,
+            n_input=len(cloud),
+            n_distinct=len(checked),
+            n_points=n_points,
+            n_samples=n_samples,
+            time_s=time.perf_counter() - t0,
+        )
+        return belief
+
+    @abstractmethod
+    def _predict(
+        self, cloud: TactileCloud, n_points: int, n_samples: int, rng: np.random.Generator
+    ) -> Belief:
+        """The completer's prediction, called by :meth:`complete` with checked arguments.
+
+        Parameters
+        ----------
+        cloud : TactileCloud
+            At least 3 contacts, finite, none within 0.1 mm of another, unit normals.
+        n_points, n_samples : int
+            Within 1 .. ``max_points`` and 1 .. ``max_samples``.
+        rng : numpy.random.Generator
+            The only source of randomness, so that a seed gives the same belief.
+
+        Returns
+        -------
+        Belief
+            ``points`` (n_points, 3) float64; ``samples`` (n_samples, n_points, 3)
+            float64 when n_samples > 1 (optional for 1); everything finite.
+        """
+
+
+def _legacy_methods(complete: Callable[..., Belief]) -> tuple[Callable, Callable]:
+    """``_predict`` and ``complete`` for a completer that overrides ``complete`` (API 1)."""
+
+    def _predict(self, cloud, n_points, n_samples, rng):
+        return complete(self, cloud, n_points, n_samples, rng)
+
+    @functools.wraps(complete)
+    def wrapper(self, cloud, *args, **kwargs):
+        t0 = time.perf_counter()
+        belief = complete(self, cloud, *args, **kwargs)
+        if isinstance(belief, Belief):
+            belief.info.setdefault("completer", self.name or type(self).__name__)
+            belief.info.setdefault("n_input", len(cloud))
+            belief.info.setdefault("time_s", time.perf_counter() - t0)
+        return belief
+
+    _predict.legacy_complete = True
+    return _predict, wrapper
 
 
 @dataclass

@@ -28,6 +28,25 @@ def _as(array: Any, shape_tail: tuple[int, ...], dtype: Any, name: str, n: int |
     return a
 
 
+#: The per-contact arrays of a frame (trailing shape, dtype), after ``points``.
+_FRAME_FIELDS = {
+    "normals": ((3,), np.float64),
+    "pressure": ((), np.float64),
+    "sensor_ids": ((), np.int32),
+    "taxel_ids": ((), np.int32),
+}
+#: A cloud's: a frame's plus the interaction and time of every contact.
+_CLOUD_COLUMNS = {**_FRAME_FIELDS, "interaction": ((), np.int32), "time": ((), np.float64)}
+
+
+def _check_contacts(obj: Any, fields: dict[str, tuple[tuple[int, ...], Any]]) -> None:
+    """Coerce ``obj.points`` and every array in ``fields`` to one row per contact."""
+    obj.points = _as(obj.points, (3,), np.float64, "points")
+    n = len(obj.points)
+    for name, (tail, dtype) in fields.items():
+        setattr(obj, name, _as(getattr(obj, name), tail, dtype, name, n))
+
+
 @dataclass
 class TactileFrame:
     """The taxels in contact at one instant.
@@ -59,12 +78,7 @@ class TactileFrame:
     interaction: int = 0
 
     def __post_init__(self) -> None:
-        self.points = _as(self.points, (3,), np.float64, "points")
-        n = len(self.points)
-        self.normals = _as(self.normals, (3,), np.float64, "normals", n)
-        self.pressure = _as(self.pressure, (), np.float64, "pressure", n)
-        self.sensor_ids = _as(self.sensor_ids, (), np.int32, "sensor_ids", n)
-        self.taxel_ids = _as(self.taxel_ids, (), np.int32, "taxel_ids", n)
+        _check_contacts(self, _FRAME_FIELDS)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -76,7 +90,54 @@ class TactileFrame:
         return cls(z3, z3, np.zeros(0), zi, zi, time, interaction)
 
 
-_CLOUD_FIELDS = ("points", "normals", "pressure", "sensor_ids", "taxel_ids", "interaction", "time")
+def merge_close(points: np.ndarray, radius: float) -> np.ndarray:
+    """Indices of the points kept when, in order, each point within ``radius`` of an
+    earlier kept point is dropped.
+
+    A distance criterion, greedy in order: a point is kept unless an earlier kept
+    point is within ``radius``, so the first reading of a place wins and no two kept
+    points are within ``radius`` of each other. Unlike rounding to a grid, the result
+    does not depend on where the points lie relative to grid lines.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    radius : float
+        Merge distance, m (a pair at exactly ``radius`` is merged).
+
+    Returns
+    -------
+    keep : (k,) int64
+        Ascending indices into ``points``.
+    """
+    from scipy.spatial import cKDTree  # not at import: scipy.spatial costs 0.25 s
+
+    pts = np.asarray(points, np.float64)
+    n = len(pts)
+    if n < 2 or not radius > 0:
+        return np.arange(n)
+    pairs = cKDTree(pts, balanced_tree=False, compact_nodes=False).query_pairs(
+        radius, output_type="ndarray"
+    )
+    # The greedy rule is sequential; decide in rounds instead of point by point: a point
+    # whose earlier neighbours are all dropped is kept, one next to a kept point is
+    # dropped, the rest wait. The first undecided point is decided every round; for the
+    # clusters of repeated readings it takes two or three rounds.
+    state = np.zeros(n, np.int8)  # 0 undecided, 1 kept, -1 dropped
+    i, j = pairs[:, 0], pairs[:, 1]  # i < j: i was measured first
+    waiting = np.zeros(n, bool)
+    while True:
+        waiting[:] = False
+        waiting[j] = True
+        state[(state == 0) & ~waiting] = 1
+        state[j[state[i] == 1]] = -1
+        live = (state[j] == 0) & (state[i] != -1)
+        if not live.any():
+            return np.flatnonzero(state != -1)
+        i, j = i[live], j[live]
+
+
+_CLOUD_FIELDS = ("points", *_CLOUD_COLUMNS)
 
 
 @dataclass
@@ -110,14 +171,7 @@ class TactileCloud:
     time: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        self.points = _as(self.points, (3,), np.float64, "points")
-        n = len(self.points)
-        self.normals = _as(self.normals, (3,), np.float64, "normals", n)
-        self.pressure = _as(self.pressure, (), np.float64, "pressure", n)
-        self.sensor_ids = _as(self.sensor_ids, (), np.int32, "sensor_ids", n)
-        self.taxel_ids = _as(self.taxel_ids, (), np.int32, "taxel_ids", n)
-        self.interaction = _as(self.interaction, (), np.int32, "interaction", n)
-        self.time = _as(self.time, (), np.float64, "time", n)
+        _check_contacts(self, _CLOUD_COLUMNS)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -151,10 +205,13 @@ class TactileCloud:
         return TactileCloud(**{k: getattr(self, k)[mask_or_index] for k in _CLOUD_FIELDS})
 
     def unique(self, resolution: float = 5e-4) -> TactileCloud:
-        """The first reading of each (taxel, position within ``resolution`` m), in order.
+        """The first reading of each taxel in each grid cube of side ``resolution`` m
+        (cubes anchored at the world origin), in order.
 
         A taxel held still against the surface is read at every control step; the
-        repeats add no geometry, only weight.
+        repeats add no geometry, only weight. This is a grid, not a distance: a moving
+        taxel keeps a reading per cube it enters. The recorded episodes and benchmarks
+        were made with it; :meth:`merge` is the distance criterion.
         """
         if not len(self):
             return self
@@ -162,6 +219,11 @@ class TactileCloud:
         keys = np.column_stack([self.taxel_ids.astype(np.int64), cells])
         _, first = np.unique(keys, axis=0, return_index=True)
         return self.select(np.sort(first))
+
+    def merge(self, radius: float) -> TactileCloud:
+        """The cloud without the contacts within ``radius`` m of an earlier kept one
+        (:func:`merge_close`), across taxels: two taxels reading one place count once."""
+        return self.select(merge_close(self.points, radius))
 
     def truncate(self, fraction: float) -> TactileCloud:
         """Drop the newest ``fraction`` of the contacts (reverse chronological truncation).

@@ -11,13 +11,10 @@ them along the normal by that standard deviation.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
 from tactilekit import hookimpl
-from tactilekit.completion import prepare_cloud
 from tactilekit.interfaces import Completer
 from tactilekit.types import Belief, TactileCloud
 
@@ -99,17 +96,10 @@ class GPISCompleter(Completer):
         f = np.r_[np.zeros(len(points)), np.full(len(points), d), np.full(len(points), -d)]
         return GPIS(x, f, centre, radius, length=0.5 * radius, sigma_f=0.3 * radius, sigma_n=5e-4)
 
-    def complete(
-        self,
-        cloud: TactileCloud,
-        n_points: int = 2048,
-        n_samples: int = 1,
-        rng: np.random.Generator | None = None,
+    def _predict(
+        self, cloud: TactileCloud, n_points: int, n_samples: int, rng: np.random.Generator
     ) -> Belief:
-        rng = rng or np.random.default_rng()
-        t0 = time.perf_counter()
-        pts, nrm = prepare_cloud(cloud)
-        gp = self.fit(pts, nrm, rng)
+        gp = self.fit(cloud.points, cloud.normals, rng)
         u = rng.normal(size=(3 * n_points, 3))
         q = gp.centre + gp.radius * u / np.linalg.norm(u, axis=1, keepdims=True)
         for _ in range(12):  # Newton steps onto the zero level of the posterior mean
@@ -127,11 +117,7 @@ class GPISCompleter(Completer):
             z = rng.normal(size=(n_samples, n_points, 1))
             z[0] = 0.0
             samples = points[None] + z * np.sqrt(var)[None, :, None] * normals[None]
-        info = {
-            "time_s": time.perf_counter() - t0,
-            "radius_m": gp.radius,
-            "converged_fraction": float(ok.mean()),
-        }
+        info = {"radius_m": gp.radius, "converged_fraction": float(ok.mean())}
         return Belief(points, normals, samples, var, info)
 
 

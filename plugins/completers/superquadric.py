@@ -9,14 +9,11 @@ refits, so their spread is the fit's own uncertainty.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from tactilekit import hookimpl
-from tactilekit.completion import prepare_cloud
 from tactilekit.interfaces import Completer
 from tactilekit.types import Belief, TactileCloud
 
@@ -105,21 +102,15 @@ class SuperquadricCompleter(Completer):
 
     name = "superquadric"
 
-    def complete(
-        self,
-        cloud: TactileCloud,
-        n_points: int = 2048,
-        n_samples: int = 1,
-        rng: np.random.Generator | None = None,
+    def _predict(
+        self, cloud: TactileCloud, n_points: int, n_samples: int, rng: np.random.Generator
     ) -> Belief:
-        rng = rng or np.random.default_rng()
-        t0 = time.perf_counter()
-        pts, nrm = prepare_cloud(cloud)
+        pts, nrm = cloud.points, cloud.normals
         if len(pts) > MAX_FIT_POINTS:
             keep = rng.choice(len(pts), MAX_FIT_POINTS, replace=False)
             pts, nrm = pts[keep], nrm[keep]
         samples, normals = [], None
-        for s in range(max(1, n_samples)):
+        for s in range(n_samples):
             # Sample 0 fits all contacts; the others are bootstrap refits.
             pick = np.arange(len(pts)) if s == 0 else rng.integers(0, len(pts), len(pts))
             theta = fit_superquadric(pts[pick], nrm[pick])
@@ -129,7 +120,6 @@ class SuperquadricCompleter(Completer):
                 normals, theta0 = surf_n, theta
         a, e1, e2, _, t = _unpack(theta0)
         info = {
-            "time_s": time.perf_counter() - t0,
             "scales_m": a.tolist(),
             "exponents": [float(e1), float(e2)],
             "centre_m": t.tolist(),

@@ -44,7 +44,7 @@ def complete(
         "output_points": len(belief.points),
         "samples": samples,
         "completer": completer,
-        "time_s": belief.info.get("time_s"),
+        "time_s": belief.info["time_s"],
         "out": str(out),
     }
     ui.result(

@@ -1,10 +1,12 @@
-"""Point-cloud metrics: Chamfer distance, F-score, contact volume, coverage distance.
+"""Point-cloud metrics: nearest distances, Chamfer distance, F-score, contact volume.
 
 All distances are Euclidean (L2, not squared) and in metres unless a function says
 otherwise.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,6 +36,10 @@ def _workers(n: int) -> int:
 def nearest_distances(points: ArrayLike, reference: ArrayLike) -> NDArray:
     """Distance from each point to its nearest neighbour in ``reference``.
 
+    With the predicted shape as ``points`` and the measured contacts as ``reference``
+    this is the coverage distance d_min of the exploration (how far each predicted
+    point is from anything touched).
+
     Parameters
     ----------
     points : (n, 3) float64
@@ -44,8 +50,11 @@ def nearest_distances(points: ArrayLike, reference: ArrayLike) -> NDArray:
     distances : (n,) float64
       Metres.
     """
-    p = as_cloud(points, "points")
-    r = as_cloud(reference, "reference cloud")
+    return _nearest(as_cloud(points, "points"), as_cloud(reference, "reference cloud"))
+
+
+def _nearest(p: NDArray, r: NDArray) -> NDArray:
+    """:func:`nearest_distances` of checked clouds."""
     d, _ = cKDTree(r).query(p, k=1, workers=_workers(len(p)))
     return d
 
@@ -75,9 +84,7 @@ def chamfer_distance(
     """
     a = as_cloud(a, "first cloud")
     b = as_cloud(b, "second cloud")
-    da, _ = cKDTree(b).query(a, k=1, workers=_workers(len(a)))
-    db, _ = cKDTree(a).query(b, k=1, workers=_workers(len(b)))
-    cd = 0.5 * (float(da.mean()) + float(db.mean()))
+    cd = 0.5 * (float(_nearest(a, b).mean()) + float(_nearest(b, a).mean()))
     if normalize_by is None:
         return cd
     norm = (
@@ -136,10 +143,8 @@ def fscore(pred: ArrayLike, gt: ArrayLike, threshold: float) -> tuple[float, flo
         raise InputError(f"F-score threshold must be a positive distance, got {threshold!r}")
     p = as_cloud(pred, "predicted cloud")
     g = as_cloud(gt, "ground-truth cloud")
-    dp, _ = cKDTree(g).query(p, k=1, workers=_workers(len(p)))
-    dg, _ = cKDTree(p).query(g, k=1, workers=_workers(len(g)))
-    precision = float((dp <= threshold).mean())
-    recall = float((dg <= threshold).mean())
+    precision = float((_nearest(p, g) <= threshold).mean())
+    recall = float((_nearest(g, p) <= threshold).mean())
     total = precision + recall
     f = 0.0 if total == 0 else 2 * precision * recall / total
     return f, precision, recall
@@ -175,21 +180,15 @@ def contact_volume(points: ArrayLike, voxel: float = 1e-3) -> float:
 
 
 def coverage_distance(pred: ArrayLike, measured: ArrayLike) -> NDArray:
-    """d_min of each predicted point to the measured (tactile) cloud.
+    """Deprecated alias of :func:`nearest_distances` (``nearest_distances(pred, measured)``).
 
-    Parameters
-    ----------
-    pred : (n, 3) float64
-      Predicted shape points, metres.
-    measured : (m, 3) float64
-      Accumulated contact points, metres.
-
-    Returns
-    -------
-    d_min : (n,) float64
-      Metres.
+    .. deprecated:: 0.2
+       It was the same function under another name; it goes in the next release.
     """
-    p = as_cloud(pred, "predicted cloud")
-    m = as_cloud(measured, "measured cloud")
-    d, _ = cKDTree(m).query(p, k=1, workers=_workers(len(p)))
-    return d
+    warnings.warn(
+        "tactilekit.geometry.coverage_distance is deprecated: use"
+        " nearest_distances(pred, measured), the same distances",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return nearest_distances(pred, measured)

@@ -31,7 +31,9 @@ def test_complete_ply_to_ply(tmp_path):
         "--json",
     )
     assert res.exit_code == 0, res.stderr
-    assert json.loads(res.stdout)["output_points"] == 256
+    data = json.loads(res.stdout)
+    assert data["output_points"] == 256
+    assert 0 < data["time_s"] < 60  # the completer's own timing, not null
     pred = read_cloud(tmp_path / "out.ply")
     r = np.linalg.norm(pred.points - [0.5, 0.0, 0.03], axis=1)
     assert abs(r.mean() - 0.03) < 3e-3

@@ -1,6 +1,7 @@
 """The spvd completer: conformance, determinism, invariance, errors, checkpoints, training."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -17,9 +18,10 @@ from tactilekit_plugins.completers.spvd.synthetic import SyntheticSource
 from tactilekit_plugins.completers.spvd.train import TrainOptions, collate, make_example, train
 
 from tactilekit.errors import CheckpointError, InputError
+from tactilekit.interfaces import Completer
 from tactilekit.plugins import create
 from tactilekit.testing import check_completer, sphere_patch_cloud
-from tactilekit.types import TactileCloud
+from tactilekit.types import Belief, TactileCloud
 
 TINY = SPVDConfig(widths=(8, 16, 16), groups=4, time_dim=16, voxel_size=0.2)
 
@@ -185,6 +187,35 @@ def test_a_prior_seeds_the_diffusion_and_stays_close_at_a_low_step(tiny_ckpt):
     assert chamfer_distance(belief.points, sq.points) < 0.1 * size
     assert chamfer_distance(plain.points, sq.points) > 0.2 * size
 
+
+
+class SlowPrior(Completer):
+    """A prior that takes a known time: a ball after ``delay`` seconds."""
+
+    name = "slow"
+
+    def __init__(self, delay):
+        self.delay = delay
+
+    def _predict(self, cloud, n_points, n_samples, rng):
+        time.sleep(self.delay)
+        u = rng.normal(size=(n_samples, n_points, 3))
+        u /= np.linalg.norm(u, axis=2, keepdims=True)
+        samples = cloud.points.mean(axis=0) + 0.03 * u
+        return Belief(samples[0], u[0], samples if n_samples > 1 else None)
+
+
+def test_timings_add_up_with_a_slow_prior(tiny_ckpt):
+    completer = SPVDCompleter(tiny_ckpt, prior="none", device="cpu")
+    delay = 0.5
+    completer.prior, completer.prior_name = SlowPrior(delay), "slow"
+    info = completer.complete(sphere_patch_cloud(), 256, rng=np.random.default_rng(0)).info
+    assert info["prior"] == "slow" and delay <= info["prior_time_s"] < delay + 0.5
+    # The prior's time is counted once: the prior and the denoising loop make up the
+    # call but for the checks and the normals (not time_s - 2 * prior_time_s).
+    rest = info["time_s"] - info["prior_time_s"] - info["sampling_time_s"]
+    assert info["sampling_time_s"] > 0 and 0 <= rest < 0.3 * delay
+    assert info["time_per_step_s"] == pytest.approx(info["sampling_time_s"] / info["steps"])
 
 def test_checkpoint_round_trip(tmp_path):
     torch.manual_seed(3)

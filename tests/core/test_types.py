@@ -2,7 +2,14 @@ import numpy as np
 import pytest
 
 from tactilekit.errors import InputError
-from tactilekit.types import Belief, Interaction, TactileCloud, TactileFrame, Trajectory
+from tactilekit.types import (
+    Belief,
+    Interaction,
+    TactileCloud,
+    TactileFrame,
+    Trajectory,
+    merge_close,
+)
 
 
 def frame(n, interaction=0, t=0.0):
@@ -78,3 +85,24 @@ def test_unique_keeps_first_reading_per_taxel_and_place():
     u = cloud.unique()
     assert len(u) == 10
     assert list(u.interaction) == [0] * 5 + [1] * 5  # order kept, first occurrence wins
+
+
+def test_merge_is_a_distance_not_a_grid():
+    """0.1 mm merging, wherever the pair lies (the old rounding kept a pair 0.01 mm apart
+    across a grid line and merged 0.09 mm apart only inside a cell)."""
+    base = np.array([[0.01, 0.02, 0.03], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0]])
+    for offset in np.linspace(0.0, 1e-4, 11):  # slide the pair across a 0.1 mm cell
+        start = np.array([0.5e-4 + offset, 0.0, 0.0])
+        for gap, merged in ((1e-5, True), (0.9e-4, True), (1.1e-4, False)):
+            pts = np.vstack([base, start, start + np.array([gap, 0, 0])])
+            cloud = TactileCloud.from_dict({"points": pts})
+            assert len(cloud.merge(1e-4)) == (4 if merged else 5), (offset, gap)
+
+
+def test_merge_keeps_the_first_reading_greedily():
+    # a chain 0.06 mm apart: 0 is kept, 1 and 0.06 mm away is dropped, 2 is 0.12 mm
+    # from the kept 0 and stays although it is 0.06 mm from the dropped 1
+    pts = np.c_[np.arange(6) * 0.6e-4, np.zeros(6), np.zeros(6)]
+    cloud = TactileCloud.from_dict({"points": pts, "time": np.arange(6.0)})
+    assert list(cloud.merge(1e-4).time) == [0.0, 2.0, 4.0]
+    assert list(merge_close(pts[::-1], 1e-4)) == [0, 2, 4]  # first in order, not in space

@@ -1,4 +1,4 @@
-"""Chamfer distance, F-score, contact volume, coverage distance."""
+"""Nearest distances, Chamfer distance, F-score, contact volume."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from tactilekit.geometry import (
     coverage_distance,
     fit_normalization,
     fscore,
+    nearest_distances,
     normalized_chamfer,
 )
 
@@ -80,10 +81,12 @@ def test_contact_volume_counts_occupied_voxels():
     assert contact_volume(np.repeat(g, 3, axis=0)) == pytest.approx(100e-9)
 
 
-def test_coverage_distance():
+def test_nearest_distances_and_the_deprecated_coverage_distance():
     measured = np.array([[0.0, 0, 0], [0.01, 0, 0]])
     pred = np.array([[0.0, 0.003, 0], [0.01, 0, 0.004], [0.1, 0, 0]])
-    np.testing.assert_allclose(coverage_distance(pred, measured), [0.003, 0.004, 0.09])
+    np.testing.assert_allclose(nearest_distances(pred, measured), [0.003, 0.004, 0.09])
+    with pytest.warns(DeprecationWarning, match="nearest_distances"):
+        np.testing.assert_allclose(coverage_distance(pred, measured), [0.003, 0.004, 0.09])
 
 
 @pytest.mark.parametrize(
@@ -96,7 +99,7 @@ def test_bad_input(cloud, bad):
     with pytest.raises(InputError):
         fscore(bad, cloud, 0.001)
     with pytest.raises(InputError):
-        coverage_distance(bad, cloud)
+        nearest_distances(bad, cloud)
 
 
 @pytest.mark.parametrize("bad", [np.array([[0.0, np.nan, 0]]), np.zeros((3, 2))])

@@ -14,7 +14,7 @@ from tactilekit.errors import CheckpointError, InputError
 from tactilekit.interfaces import Completer
 from tactilekit.types import Belief, TactileCloud
 
-from .preprocess import check_cloud, estimate_normals, normalization
+from .preprocess import estimate_normals, normalization
 
 #: The shipped weights, trained on simulated contacts on primitives.
 DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-primitives.safetensors"
@@ -24,8 +24,6 @@ DEFAULT_STEPS = 10
 DEFAULT_PRIOR_T = 200
 #: Contacts beyond this many are subsampled: their voxel means change little, the cost does.
 MAX_CONTACTS = 4096
-MAX_POINTS = 100_000
-MAX_SAMPLES = 64
 
 
 def import_torch():
@@ -146,49 +144,20 @@ class SPVDCompleter(Completer):
 
             self.prior = create("completer", self.prior_name)
 
-    def complete(
-        self,
-        cloud: TactileCloud,
-        n_points: int = 2048,
-        n_samples: int = 1,
-        rng: np.random.Generator | None = None,
+    def _predict(
+        self, cloud: TactileCloud, n_points: int, n_samples: int, rng: np.random.Generator
     ) -> Belief:
-        """Predict ``n_points`` surface points (world frame, m) from the contacts in ``cloud``.
+        """The first of ``n_samples`` samples of ``n_points`` points, batched.
 
-        Parameters
-        ----------
-        cloud : TactileCloud
-            Measured contacts (any number >= 2) with normals; all-zero normals are
-            estimated from the points.
-        n_points : int
-            Points per sample.
-        n_samples : int
-            Samples drawn together in one batched denoising run.
-        rng : numpy.random.Generator, optional
-            Seeds the diffusion noise: the same seed gives the same belief.
-
-        Returns
-        -------
-        Belief
-            ``points`` (n_points, 3) float64: the first sample; ``normals`` (n_points, 3)
-            float64 by local PCA, oriented away from the centroid; ``samples``
-            (n_samples, n_points, 3) float64 when n_samples > 1; ``info`` with timings.
-
-        Raises
-        ------
-        InputError
-            A bad cloud (empty, one point, NaN, all points equal, absurd scale) or bad
-            counts.
+        ``points`` is the first sample, ``normals`` are by local PCA oriented away from
+        the centroid, ``samples`` all of them when n_samples > 1. The same ``rng`` state
+        gives the same belief.
         """
         import torch
 
         from .diffusion import ddim_sample
 
-        t0 = time.perf_counter()
-        n_points = _count(n_points, "n_points", MAX_POINTS)
-        n_samples = _count(n_samples, "n_samples", MAX_SAMPLES)
-        points, normals = check_cloud(cloud)
-        rng = rng if rng is not None else np.random.default_rng()
+        points, normals = cloud.points, cloud.normals
         seed = int(rng.integers(0, 2**63 - 1))
         if len(points) > MAX_CONTACTS:
             keep = np.sort(np.random.default_rng(seed).choice(len(points), MAX_CONTACTS, False))
@@ -205,12 +174,11 @@ class SPVDCompleter(Completer):
         model = self.model
         x_start, prior_time = None, 0.0
         if self.prior is not None:
-            tp = time.perf_counter()
             pb = self.prior.complete(cloud, n_points, n_samples, rng=np.random.default_rng(seed))
+            prior_time = pb.info["time_s"]
             init = pb.samples if pb.samples is not None else pb.points[None]
             init = np.broadcast_to(init, (n_samples, n_points, 3))
             x_start = torch.as_tensor((init - mean) / scale, dtype=torch.float32, device=dev)
-            prior_time = time.perf_counter() - tp
 
         def denoise(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             return model(x, t, cp, cn, cb)
@@ -229,13 +197,11 @@ class SPVDCompleter(Completer):
                 x_start=x_start,
                 t_start=self.prior_t if x_start is not None else None,
             )
-        t2 = time.perf_counter()
+        sampling_time = time.perf_counter() - t1
         samples = x.double().cpu().numpy() * scale + mean
         first = samples[0]
         belief_normals = estimate_normals(first) if n_points >= 3 else None
-        t3 = time.perf_counter()
         info: dict[str, Any] = {
-            "completer": self.name,
             "checkpoint": str(self.checkpoint_path),
             "train_step": self.train_step,
             "device": str(dev),
@@ -244,7 +210,6 @@ class SPVDCompleter(Completer):
             "prior": self.prior_name,
             "prior_t": self.prior_t if self.prior_name else None,
             "prior_time_s": prior_time,
-            "n_samples": n_samples,
             "n_contacts": int(m),
             "normalization": {
                 "mean": mean.tolist(),
@@ -253,9 +218,8 @@ class SPVDCompleter(Completer):
                 "kind": self.scale_mode,
             },
             "seed": seed,
-            "time_s": t3 - t0,
-            "sampling_time_s": t2 - t1 - prior_time,
-            "time_per_step_s": (t2 - t1 - prior_time) / self.steps,
+            "sampling_time_s": sampling_time,
+            "time_per_step_s": sampling_time / self.steps,
         }
         return Belief(
             points=first,
@@ -263,11 +227,3 @@ class SPVDCompleter(Completer):
             samples=samples if n_samples > 1 else None,
             info=info,
         )
-
-
-def _count(value: Any, name: str, most: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InputError(f"{name} must be an integer, got {value!r}")
-    if not 1 <= int(value) <= most:
-        raise InputError(f"{name} must be in 1..{most}, got {value}")
-    return int(value)
