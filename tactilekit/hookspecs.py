@@ -6,25 +6,67 @@ named like the specs below, advertised under the ``tactilekit`` entry-point grou
     [project.entry-points.tactilekit]
     my_gripper = "my_package.plugin"
 
-Every ``register`` callback has the signature
-``register(name, factory, description="", aliases=())``: ``factory`` is a class that
-implements the kind's interface (:mod:`tactilekit.interfaces`), or a zero-argument
-callable returning an instance of one. Names are unique per kind across all plugins.
+A plugin module may say which plugin API it was written against with a module-level
+``TACTILEKIT_PLUGIN_API = "1.0"`` (see :data:`PLUGIN_API`); a plugin for another major
+version is refused at registration, one without the declaration is accepted.
+
+Every ``register`` callback is a :class:`Register`: ``register(Factory)`` takes the name
+from the class's ``name`` attribute; the older ``register(name, factory,
+description="", aliases=())`` keeps working. ``factory`` is a class that implements the
+kind's interface (:mod:`tactilekit.interfaces`), or a zero-argument callable returning
+an instance of one. Names are unique per kind across all plugins; tactilekit's own keep
+theirs whatever the install order.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any, Protocol
 
 import pluggy
+
+if TYPE_CHECKING:
+    import typer
+
+#: The plugin API this tactilekit provides, "major.minor". A minor bump only adds (a
+#: plugin for 1.0 works with 1.3); a major bump changes or removes something, after one
+#: minor version in which the old form kept working with a DeprecationWarning.
+PLUGIN_API = "1.0"
 
 hookspec = pluggy.HookspecMarker("tactilekit")
 hookimpl = pluggy.HookimplMarker("tactilekit")
 
 
+class Register(Protocol):
+    """The callback each ``tactilekit_register_*`` hook receives."""
+
+    def __call__(
+        self,
+        name: str | type,
+        factory: Callable[..., Any] | None = None,
+        description: str = "",
+        aliases: Iterable[str] = (),
+    ) -> None:
+        """Register one plugin of the hook's kind.
+
+        Parameters
+        ----------
+        name
+            The class to register (its ``name`` attribute is the registered name), or,
+            in the older form, the name itself followed by ``factory``.
+        factory
+            With a name first: the class, or a callable returning an instance.
+        description
+            One line for ``tactilekit plugins list``; defaults to the first line of the
+            class docstring.
+        aliases
+            Other names that select it (``rolling`` for ``palm-rolling``).
+        """
+
+
 @hookspec
-def tactilekit_register_grippers(register: Any) -> None:
-    """Call ``register(name, factory, description=..., aliases=...)`` once per gripper.
+def tactilekit_register_grippers(register: Register) -> None:
+    """Call ``register(GripperClass, aliases=...)`` once per gripper.
 
     A gripper implements :class:`tactilekit.interfaces.Gripper`: its URDF, its mount on
     the arm's flange, its palm frame, its finger groups and its taxel layout.
@@ -32,18 +74,18 @@ def tactilekit_register_grippers(register: Any) -> None:
 
 
 @hookspec
-def tactilekit_register_contact_modes(register: Any) -> None:
-    """Call ``register(name, factory, description=..., aliases=...)`` once per contact mode.
+def tactilekit_register_contact_modes(register: Register) -> None:
+    """Call ``register(ContactModeClass, aliases=...)`` once per contact mode.
 
     A contact mode implements :class:`tactilekit.interfaces.ContactMode`: it drives a
-    :class:`~tactilekit.interfaces.Robot` after the approach and declares the gripper
-    capabilities it needs.
+    :class:`~tactilekit.interfaces.Robot` after the approach, declares the gripper
+    capabilities it needs and the surfaces it suits.
     """
 
 
 @hookspec
-def tactilekit_register_completers(register: Any) -> None:
-    """Call ``register(name, factory, description=..., aliases=...)`` once per completer.
+def tactilekit_register_completers(register: Register) -> None:
+    """Call ``register(CompleterClass, aliases=...)`` once per completer.
 
     A completer implements :class:`tactilekit.interfaces.Completer`: a tactile cloud in,
     a dense :class:`~tactilekit.types.Belief` out.
@@ -51,8 +93,8 @@ def tactilekit_register_completers(register: Any) -> None:
 
 
 @hookspec
-def tactilekit_register_planners(register: Any) -> None:
-    """Call ``register(name, factory, description=..., aliases=...)`` once per planner.
+def tactilekit_register_planners(register: Register) -> None:
+    """Call ``register(PlannerClass, aliases=...)`` once per planner.
 
     A planner implements :class:`tactilekit.interfaces.Planner`: a joint-space
     :class:`~tactilekit.interfaces.PlanningProblem` in, a
@@ -61,9 +103,10 @@ def tactilekit_register_planners(register: Any) -> None:
 
 
 @hookspec
-def tactilekit_register_commands(app: Any) -> None:
+def tactilekit_register_commands(app: typer.Typer) -> None:
     """Add commands to the ``tactilekit`` command line; ``app`` is its ``typer.Typer``.
 
-    Use ``@app.command()`` or ``app.add_typer(...)``; a command name already taken by
-    tactilekit or another plugin is refused.
+    Use ``@app.command()`` or ``app.add_typer(...)``. tactilekit's own commands come
+    through this hook too, first; a command name already taken is refused and the
+    plugin listed as broken.
     """

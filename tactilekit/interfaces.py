@@ -231,11 +231,41 @@ class ContactMode(ABC):
     """One way of touching: an approach along the palm normal, then a behaviour.
 
     Subclasses implement :meth:`interact`; :meth:`run` does the common approach.
+    ``requires`` names gripper capabilities (:data:`tactilekit.defaults.CAPABILITIES`);
+    ``surfaces`` names the local surfaces the mode suits best
+    (:data:`tactilekit.defaults.SURFACES`), which a selector such as the ``adaptive``
+    mode reads; empty means no preference, and such a mode is never picked by one.
     """
 
     name: ClassVar[str] = ""
     requires: ClassVar[frozenset[str]] = frozenset()
+    surfaces: ClassVar[frozenset[str]] = frozenset()
     approach_distance: float = 0.15
+
+    def select(
+        self,
+        gripper: Gripper,
+        belief: Belief | None,
+        target_point: np.ndarray | None,
+        target_normal: np.ndarray | None,
+    ) -> ContactMode:
+        """The mode that makes the next touch, aimed at ``target_point``.
+
+        The explorer asks before every touch; a plain mode returns itself, a selector
+        returns one of the modes it chooses among.
+
+        Parameters
+        ----------
+        gripper
+            The gripper that will touch.
+        belief
+            The current predicted shape; None before the first touch.
+        target_point : (3,) float64 or None
+            Where the touch aims on the predicted surface, world frame, m.
+        target_normal : (3,) float64 or None
+            The predicted outward surface normal there, unit.
+        """
+        return self
 
     def check(self, gripper: Gripper) -> None:
         """Raise InputError, before anything moves, if ``gripper`` cannot do this mode."""

@@ -1,20 +1,31 @@
 """Plugin discovery and the registry of grippers, contact modes, completers and planners.
 
 Plugins are found through the ``tactilekit`` entry-point group, the built-in ones
-included, so every run exercises the mechanism third parties use. One plugin failing
-to import, implementing a hook that does not exist, or registering a class that does
-not implement its interface is recorded as *broken* (listed by ``tactilekit plugins
-list`` and warned about) while every other plugin keeps working.
+included, so every run exercises the mechanism third parties use. tactilekit's own
+command modules are internal plugins (pytest's builtins), loaded before any entry
+point; then come the entry points of the tactilekit distribution, then everyone
+else's, whatever the install order, so a third-party plugin cannot take a built-in's
+name: the clash is refused and listed as broken, and the built-in keeps working.
 
-``TACTILEKIT_DISABLE_PLUGINS`` is a comma-separated list of names to block: an
-entry-point name blocks that whole plugin, ``name`` or ``kind:name`` one registration.
+One plugin failing to import, being written for another plugin API
+(:data:`tactilekit.PLUGIN_API`), implementing a hook that does not exist, raising in a
+hook, or registering a class that does not implement its interface is recorded as
+*broken* (listed by ``tactilekit plugins list`` and warned about) while every other
+plugin keeps working.
+
+``TACTILEKIT_DISABLE_PLUGINS`` is a comma-separated list: an entry-point name or a
+distribution name blocks a whole plugin; a registered name, an alias or ``kind:name``
+one registration. An item that matches nothing is warned about; asking for a disabled
+name says it is disabled.
 """
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata as md
 import inspect
 import os
+import re
 import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -23,11 +34,27 @@ from typing import Any
 import pluggy
 
 from . import hookspecs
-from .errors import PluginError, UnknownNameError
+from .errors import InputError, PluginError, UnknownNameError
+from .hookspecs import PLUGIN_API
 from .interfaces import INTERFACES
 
 ENTRY_POINT_GROUP = "tactilekit"
 DISABLE_ENV = "TACTILEKIT_DISABLE_PLUGINS"
+API_ATTRIBUTE = "TACTILEKIT_PLUGIN_API"
+#: The distribution whose entry points are built-ins: registered before any other.
+OWN_DISTRIBUTION = "tactilekit"
+
+#: Internal plugins, registered before every entry point: tactilekit's own commands.
+BUILTIN_PLUGINS = (
+    "tactilekit.cli.plugins_cmd",
+    "tactilekit.cli.objects_cmd",
+    "tactilekit.cli.record_cmd",
+    "tactilekit.cli.explore_cmd",
+    "tactilekit.cli.touch_cmd",
+    "tactilekit.cli.generate_cmd",
+    "tactilekit.cli.bench_cmd",
+    "tactilekit.cli.complete_cmd",
+)
 
 #: kind -> (hook name, label used in messages)
 KINDS: dict[str, tuple[str, str]] = {
@@ -36,6 +63,10 @@ KINDS: dict[str, tuple[str, str]] = {
     "completer": ("tactilekit_register_completers", "completer"),
     "planner": ("tactilekit_register_planners", "planner"),
 }
+
+
+class DisabledPluginError(InputError):
+    """A name that is registered but blocked by ``TACTILEKIT_DISABLE_PLUGINS`` (exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -125,13 +156,73 @@ def check_factory(kind: str, name: str, factory: Any) -> None:
 
 
 def disabled_names(env: str | None = None) -> set[str]:
+    """The items of ``$TACTILEKIT_DISABLE_PLUGINS`` (or of ``env``)."""
     raw = os.environ.get(DISABLE_ENV, "") if env is None else env
     return {part.strip() for part in raw.split(",") if part.strip()}
 
 
+def _dist_key(name: str) -> str:
+    """A distribution name as pip compares them (PEP 503): case and -_. do not matter."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def api_problem(plugin: Any) -> str | None:
+    """Why ``plugin`` cannot be used with this :data:`~tactilekit.PLUGIN_API`, or None.
+
+    A plugin declares the API it was written against as ``TACTILEKIT_PLUGIN_API =
+    "major.minor"``; without the declaration it is accepted. Another major version is
+    refused, and so is a newer minor one (it may use what this tactilekit lacks).
+    """
+    declared = getattr(plugin, API_ATTRIBUTE, None)
+    if declared is None:
+        return None
+    ours = tuple(int(p) for p in PLUGIN_API.split("."))
+    try:
+        major, minor = (int(p) for p in str(declared).split("."))
+    except ValueError:
+        return (
+            f"{API_ATTRIBUTE} = {declared!r} is not 'major.minor' (this tactilekit: {PLUGIN_API})"
+        )
+    if major != ours[0]:
+        return (
+            f"written for plugin API {declared}; this tactilekit provides {PLUGIN_API}"
+            " (another major version)"
+        )
+    if minor > ours[1]:
+        return f"needs plugin API {declared}; this tactilekit provides {PLUGIN_API} (upgrade it)"
+    return None
+
+
+def _registration(kind: str, name: Any, factory: Any, description: Any) -> tuple[str, Any, str]:
+    """``(name, factory, description)`` from either form of ``register``.
+
+    ``register(Cls, ...)`` takes the name from ``Cls.name``; the older
+    ``register(name, factory, description)`` is unchanged. ``register(Cls, "text")``
+    reads the second argument as the description.
+    """
+    label = KINDS[kind][1]
+    if isinstance(name, str):
+        if factory is None:
+            raise PluginError(f"{label} {name!r}: register(name, factory) needs a factory")
+        return name, factory, description
+    if isinstance(factory, str) and not description:
+        factory, description = None, factory
+    if factory is not None:
+        raise PluginError(
+            f"{label}: register({name!r}, {factory!r}): pass a class, or a name and a factory"
+        )
+    cls_name = getattr(name, "name", None)
+    if not isinstance(cls_name, str) or not cls_name:
+        what = getattr(name, "__qualname__", repr(name))
+        raise PluginError(
+            f"{label}: {what} has no `name` attribute; set it, or call register(name, factory)"
+        )
+    return cls_name, name, description
+
+
 @dataclass
 class Registry:
-    """Every usable plugin entry by kind and name, and the broken ones."""
+    """Every usable plugin entry by kind and name, the disabled and the broken ones."""
 
     entries: dict[str, dict[str, PluginEntry]] = field(
         default_factory=lambda: {k: {} for k in KINDS}
@@ -139,6 +230,14 @@ class Registry:
     aliases: dict[str, dict[str, str]] = field(default_factory=lambda: {k: {} for k in KINDS})
     broken: list[BrokenPlugin] = field(default_factory=list)
     plugin_manager: pluggy.PluginManager | None = None
+    #: Plugins in registration order: internal ones, tactilekit's, then the others.
+    providers: list[Provider] = field(default_factory=list)
+    #: kind -> name or alias -> (the disabled entry, the TACTILEKIT_DISABLE_PLUGINS item)
+    disabled: dict[str, dict[str, tuple[PluginEntry, str]]] = field(
+        default_factory=lambda: {k: {} for k in KINDS}
+    )
+    #: Whole plugins blocked, each with the item that blocked it.
+    disabled_plugins: list[tuple[Provider, str]] = field(default_factory=list)
 
     def names(self, kind: str) -> list[str]:
         return sorted(self.entries[kind])
@@ -153,12 +252,32 @@ class Registry:
         table = self.entries[kind]
         key = name if name in table else self.aliases[kind].get(name)
         if key is None:
+            if name in self.disabled[kind]:
+                entry, item = self.disabled[kind][name]
+                raise DisabledPluginError(
+                    f"{KINDS[kind][1]} {name!r} is disabled by {DISABLE_ENV}"
+                    f" ({item!r} blocks {entry.name!r} from {entry.provider})"
+                )
             known = [*table, *self.aliases[kind]]
             raise UnknownNameError(KINDS[kind][1], name, known)
         return table[key]
 
     def create(self, kind: str, name: str, **kwargs: Any) -> Any:
         return self.get(kind, name).create(**kwargs)
+
+    def hookimpls(self, hook_name: str) -> list[tuple[Provider, Callable[..., Any]]]:
+        """Each plugin's implementation of ``hook_name``, built-ins first."""
+        if self.plugin_manager is None:
+            return []
+        impls = getattr(self.plugin_manager.hook, hook_name).get_hookimpls()
+        by_plugin = {impl.plugin_name: impl.function for impl in impls}
+        return [(p, by_plugin[p.plugin]) for p in self.providers if p.plugin in by_plugin]
+
+    def add_broken(self, provider: Provider, error: str) -> None:
+        """Record a broken plugin once (the CLI may be built more than once)."""
+        b = BrokenPlugin(provider, error)
+        if b not in self.broken:
+            self.broken.append(b)
 
     def add(
         self,
@@ -168,15 +287,25 @@ class Registry:
         description: str,
         aliases: Iterable[str],
         provider: Provider,
-        disabled: set[str],
-    ) -> None:
-        """Register one entry; raise PluginError for a bad factory or a clash."""
+        disabled: Iterable[str] = (),
+    ) -> str | None:
+        """Register one entry; raise PluginError for a bad factory or a clash.
+
+        Returns the item of ``disabled`` that blocks it (it is then kept aside as
+        disabled), else None.
+        """
         if not isinstance(name, str) or not name:
             raise PluginError(f"{KINDS[kind][1]} name must be a non-empty string, got {name!r}")
-        if name in disabled or f"{kind}:{name}" in disabled:
-            return
-        check_factory(kind, name, factory)
         aliases = tuple(a for a in aliases if a != name)
+        doc = description or (inspect.getdoc(factory) or "").split("\n")[0]
+        entry = PluginEntry(kind, name, factory, doc, aliases, provider)
+        blocked = set(disabled)
+        for key in (name, *aliases):
+            for item in (key, f"{kind}:{key}"):
+                if item in blocked:
+                    self._set_aside(entry, item)
+                    return item
+        check_factory(kind, name, factory)
         for key in (name, *aliases):
             clash = self.entries[kind].get(key) or self.entries[kind].get(
                 self.aliases[kind].get(key, "")
@@ -186,10 +315,14 @@ class Registry:
                     f"{KINDS[kind][1]} {key!r} from {provider} clashes with"
                     f" {clash.name!r} from {clash.provider}"
                 )
-        doc = description or (inspect.getdoc(factory) or "").split("\n")[0]
-        self.entries[kind][name] = PluginEntry(kind, name, factory, doc, aliases, provider)
+        self.entries[kind][name] = entry
         for alias in aliases:
             self.aliases[kind][alias] = name
+        return None
+
+    def _set_aside(self, entry: PluginEntry, item: str) -> None:
+        for key in (entry.name, *entry.aliases):
+            self.disabled[entry.kind].setdefault(key, (entry, item))
 
 
 def _entry_points() -> list[md.EntryPoint]:
@@ -208,10 +341,25 @@ def _provider(ep: md.EntryPoint) -> Provider:
     return Provider(ep.name, dist.metadata["Name"], dist.version)
 
 
+def _is_own(provider: Provider) -> bool:
+    return provider.distribution is not None and (
+        _dist_key(provider.distribution) == OWN_DISTRIBUTION
+    )
+
+
+def _own_provider(module: str) -> Provider:
+    try:
+        version: str | None = md.version(OWN_DISTRIBUTION)
+    except md.PackageNotFoundError:  # running from a checkout that is not installed
+        version = None
+    return Provider(module, OWN_DISTRIBUTION, version)
+
+
 def load_registry(
     plugins: Iterable[tuple[str, Any]] | None = None,
     *,
     entry_points: bool = True,
+    builtins: bool = True,
     disabled: Iterable[str] | None = None,
 ) -> Registry:
     """Discover plugins and build a :class:`Registry`.
@@ -219,37 +367,74 @@ def load_registry(
     Parameters
     ----------
     plugins
-        Extra ``(name, module_or_object)`` plugins to register beside the entry points
-        (tests and scripts use this).
+        Extra ``(name, module_or_object)`` plugins to register after the entry points,
+        as third-party ones (tests and scripts use this).
     entry_points
         Whether to load the ``tactilekit`` entry-point group.
+    builtins
+        Whether to load the internal plugins (:data:`BUILTIN_PLUGINS`).
     disabled
         Names to block; defaults to ``$TACTILEKIT_DISABLE_PLUGINS``.
     """
     blocked = disabled_names() if disabled is None else set(disabled)
+    matched: set[str] = set()
     pm = pluggy.PluginManager("tactilekit")
     pm.add_hookspecs(hookspecs)
     registry = Registry(plugin_manager=pm)
-    providers: dict[str, Provider] = {}
+    set_aside: list[tuple[Provider, Any, str]] = []
 
-    def add_plugin(provider: Provider, load: Callable[[], Any]) -> None:
-        if provider.plugin in blocked:
-            return
+    def blocking_item(provider: Provider) -> str | None:
+        for item in sorted(blocked):
+            if item == provider.plugin or (
+                provider.distribution and _dist_key(item) == _dist_key(provider.distribution)
+            ):
+                return item
+        return None
+
+    def add_plugin(provider: Provider, load: Callable[[], Any], internal: bool = False) -> None:
+        item = None if internal else blocking_item(provider)
         try:
             obj = load()
-            pm.register(obj, name=provider.plugin)
         except Exception as exc:  # a broken plugin must not break the others
-            registry.broken.append(BrokenPlugin(provider, _describe(exc)))
+            if item is None:
+                registry.add_broken(provider, _describe(exc))
+            else:
+                matched.add(item)
+                registry.disabled_plugins.append((provider, item))
             return
-        providers[provider.plugin] = provider
+        if item is not None:
+            # Not registered, but its names are read so that asking for one says it is
+            # disabled rather than unknown.
+            matched.add(item)
+            registry.disabled_plugins.append((provider, item))
+            set_aside.append((provider, obj, item))
+            return
+        problem = api_problem(obj)
+        if problem is not None:
+            registry.add_broken(provider, problem)
+            return
+        other = next((p for p in registry.providers if p.plugin == provider.plugin), None)
+        if other is not None:
+            registry.add_broken(provider, f"plugin name {provider.plugin!r} is taken by {other}")
+            return
+        try:
+            pm.register(obj, name=provider.plugin)
+        except Exception as exc:
+            registry.add_broken(provider, _describe(exc))
+            return
+        registry.providers.append(provider)
         for caller in pm.get_hookcallers(obj) or []:
             if caller.spec is None:
-                registry.broken.append(
-                    BrokenPlugin(provider, f"implements unknown hook {caller.name!r}")
-                )
+                registry.add_broken(provider, f"implements unknown hook {caller.name!r}")
 
+    if builtins:
+        for module in BUILTIN_PLUGINS:
+            add_plugin(
+                _own_provider(module), lambda m=module: importlib.import_module(m), internal=True
+            )
     if entry_points:
-        for ep in _entry_points():
+        # Built-ins first whatever the install order: a name they register is theirs.
+        for ep in sorted(_entry_points(), key=lambda ep: not _is_own(_provider(ep))):
             add_plugin(_provider(ep), ep.load)
     for name, obj in plugins or ():
         add_plugin(Provider(name), lambda obj=obj: obj)
@@ -257,27 +442,67 @@ def load_registry(
     for kind, (hook_name, _) in KINDS.items():
         # Call each implementation on its own so the register callback knows which
         # plugin is speaking (for clash messages) and one failure stays contained.
-        for impl in getattr(pm.hook, hook_name).get_hookimpls():
-            provider = providers[impl.plugin_name]
-
-            def register(
-                name: str,
-                factory: Any,
-                description: str = "",
-                aliases: Iterable[str] = (),
-                _kind: str = kind,
-                _provider: Provider = provider,
-            ) -> None:
-                try:
-                    registry.add(_kind, name, factory, description, aliases, _provider, blocked)
-                except PluginError as exc:
-                    registry.broken.append(BrokenPlugin(_provider, str(exc)))
-
+        for provider, function in registry.hookimpls(hook_name):
+            register = _register_callback(registry, kind, provider, blocked, matched)
             try:
-                impl.function(register=register)
+                function(register=register)
             except Exception as exc:
-                registry.broken.append(BrokenPlugin(provider, f"{hook_name}: {_describe(exc)}"))
+                registry.add_broken(provider, f"{hook_name}: {_describe(exc)}")
+        for provider, obj, item in set_aside:
+            function = getattr(obj, hook_name, None)
+            if function is not None:
+                _read_names(registry, kind, provider, item, function)
+    for item in sorted(blocked - matched):
+        warnings.warn(
+            f"tactilekit: {DISABLE_ENV} item {item!r} matches no plugin, distribution or name",
+            stacklevel=2,
+        )
     return registry
+
+
+def _register_callback(
+    registry: Registry, kind: str, provider: Provider, blocked: set[str], matched: set[str]
+) -> hookspecs.Register:
+    def register(
+        name: str | type,
+        factory: Callable[..., Any] | None = None,
+        description: str = "",
+        aliases: Iterable[str] = (),
+    ) -> None:
+        try:
+            reg_name, reg_factory, doc = _registration(kind, name, factory, description)
+            item = registry.add(kind, reg_name, reg_factory, doc, aliases, provider, blocked)
+        except PluginError as exc:
+            registry.add_broken(provider, str(exc))
+            return
+        if item is not None:
+            matched.add(item)
+
+    return register
+
+
+def _read_names(
+    registry: Registry, kind: str, provider: Provider, item: str, function: Callable[..., Any]
+) -> None:
+    """Keep the names a disabled plugin's hook registers, as disabled by ``item``."""
+
+    def register(
+        name: str | type,
+        factory: Callable[..., Any] | None = None,
+        description: str = "",
+        aliases: Iterable[str] = (),
+    ) -> None:
+        try:
+            reg_name, reg_factory, doc = _registration(kind, name, factory, description)
+        except PluginError:
+            return
+        entry = PluginEntry(kind, reg_name, reg_factory, doc, tuple(aliases), provider)
+        registry._set_aside(entry, item)
+
+    try:
+        function(register=register)
+    except Exception:  # a disabled plugin is not used: its failures are not reported
+        return
 
 
 def _describe(exc: BaseException) -> str:

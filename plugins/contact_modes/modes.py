@@ -20,7 +20,10 @@ from typing import Any
 import numpy as np
 
 from tactilekit import hookimpl
+from tactilekit.hookspecs import Register
 from tactilekit.interfaces import ContactMode, Robot
+
+TACTILEKIT_PLUGIN_API = "1.0"
 
 
 def _contact_pivot(robot: Robot) -> np.ndarray:
@@ -52,6 +55,8 @@ class FingerGrazing(ContactMode):
 
     name = "finger-grazing"
     requires = frozenset({"fingers", "curl"})
+    # The paper's best on flat faces: the fingertips sweep a large patch.
+    surfaces = frozenset({"flat"})
 
     def __init__(self, retract: float = 0.05):
         self.retract = retract
@@ -80,6 +85,8 @@ class PalmRolling(ContactMode):
 
     name = "palm-rolling"
     requires = frozenset({"palm"})
+    # The palm is small and concave: it rolls well on curves and poorly on flats.
+    surfaces = frozenset({"curved"})
 
     def __init__(self, roll: float = np.deg2rad(30.0), pitch: float = np.deg2rad(30.0)):
         self.roll = roll
@@ -101,7 +108,7 @@ class PalmRolling(ContactMode):
 
 
 @hookimpl
-def tactilekit_register_contact_modes(register):
-    register("grasp-release", GraspRelease, aliases=("grasp",))
-    register("finger-grazing", FingerGrazing, aliases=("grazing",))
-    register("palm-rolling", PalmRolling, aliases=("rolling",))
+def tactilekit_register_contact_modes(register: Register) -> None:
+    register(GraspRelease, aliases=("grasp",))
+    register(FingerGrazing, aliases=("grazing",))
+    register(PalmRolling, aliases=("rolling",))

@@ -9,34 +9,13 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
 from .store import read_store
 
-SHORT = {"grasp-release": "GR", "finger-grazing": "FG", "palm-rolling": "PR", "adaptive": "AD"}
-#: The paper's real-robot means (Table I, section V-C), per mode.
-PAPER = {
-    "chamfer": {"grasp-release": 0.114, "finger-grazing": 0.067, "palm-rolling": 0.077},
-    "interactions": {"grasp-release": 11.2, "finger-grazing": 9.2, "palm-rolling": 7.6},
-    "volume_mm3": {"grasp-release": 70, "finger-grazing": 302, "palm-rolling": 294},
-    "fewer_interactions_pct": 34,
-    "accuracy_improvement_pct": 55,
-}
-
-
-#: The paper's Table I (real robot, 5 trials each): object -> (Chamfer GR, FG, PR,
-#: interactions GR, FG, PR, contact volume mm^3 GR, FG, PR). Its Chamfer distances are
-#: unitless (the paper does not state the normalisation).
-PAPER_TABLE = {
-    "ball-small": (0.079, 0.046, 0.048, 6.8, 5.2, 3.2, 52, 263, 472),
-    "ball-big": (0.095, 0.073, 0.088, 10.0, 5.4, 7.0, 114, 174, 404),
-    "ball-dr": (0.047, 0.048, 0.060, 11.0, 6.2, 4.8, 89, 377, 319),
-    "box-small": (0.102, 0.060, 0.042, 13.4, 11.6, 7.2, 65, 417, 137),
-    "box-big": (0.099, 0.090, 0.095, 11.8, 10.6, 11.4, 77, 238, 292),
-    "box-dr": (0.243, 0.062, 0.100, 13.6, 16.6, 10.0, 39, 234, 362),
-    "cylinder-small": (0.084, 0.050, 0.074, 9.6, 4.8, 4.8, 50, 384, 189),
-    "cylinder-big": (0.191, 0.114, 0.125, 12.6, 12.4, 8.4, 80, 242, 200),
-    "cylinder-dr": (0.070, 0.051, 0.059, 12.6, 10.4, 11.4, 65, 426, 283),
-}
-PAPER_MODES = ("grasp-release", "finger-grazing", "palm-rolling")
+SHORT = defaults.MODE_LABELS
+PAPER = defaults.PAPER
+PAPER_TABLE = defaults.PAPER_TABLE
+PAPER_MODES = defaults.PAPER_MODES
 
 
 def beside_paper(agg: dict[str, Any]) -> str:
@@ -152,9 +131,10 @@ def headline(agg: dict[str, Any]) -> dict[str, float | None]:
         vals = [d[arm] for d in agg.get(metric, {}).values() if arm in d]
         return float(np.mean(vals)) if vals else None
 
-    gr_i, gr_c = mean("interactions", "grasp-release"), mean("chamfer_mm", "grasp-release")
-    dyn_i = [mean("interactions", m) for m in ("finger-grazing", "palm-rolling")]
-    dyn_c = [mean("chamfer_mm", m) for m in ("finger-grazing", "palm-rolling")]
+    base = defaults.BASELINE_MODE
+    gr_i, gr_c = mean("interactions", base), mean("chamfer_mm", base)
+    dyn_i = [mean("interactions", m) for m in defaults.DYNAMIC_MODES]
+    dyn_c = [mean("chamfer_mm", m) for m in defaults.DYNAMIC_MODES]
     dyn_i = [v for v in dyn_i if v is not None]
     dyn_c = [v for v in dyn_c if v is not None]
     out: dict[str, float | None] = {
@@ -314,7 +294,7 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
         "",
         "| headline | this run | paper |",
         "|---|---|---|",
-        "| fewer interactions, dynamic modes vs grasp-release |"
+        f"| fewer interactions, dynamic modes vs {defaults.BASELINE_MODE} |"
         f" {_pct(head['fewer_interactions_pct'])} | {PAPER['fewer_interactions_pct']} % |",
         f"| accuracy improvement (Chamfer) | {_pct(head['accuracy_improvement_pct'])}"
         f" | {PAPER['accuracy_improvement_pct']} % |",

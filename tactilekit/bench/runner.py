@@ -16,10 +16,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .. import defaults
 from ..errors import InputError, TactilekitError
 from .store import append_result, read_store
-
-PAPER_MODES = ("grasp-release", "finger-grazing", "palm-rolling")
 
 
 @dataclass(frozen=True)
@@ -27,10 +26,10 @@ class Trial:
     object: str
     mode: str
     trial: int
-    completer: str = "spvd"
-    planner: str = "ompl"
+    completer: str = defaults.DEFAULT_COMPLETER
+    planner: str = defaults.DEFAULT_PLANNER
     policy: str = "coverage"
-    gripper: str = "inspire"
+    gripper: str = defaults.DEFAULT_GRIPPER
 
     @property
     def key(self) -> str:
@@ -42,15 +41,15 @@ class BenchConfig:
     """The experiment: which trials and how each episode runs."""
 
     objects: tuple[str, ...]
-    modes: tuple[str, ...] = PAPER_MODES
+    modes: tuple[str, ...] = defaults.PAPER_MODES
     trials: tuple[int, ...] = (0, 1, 2, 3, 4)
-    completer: str = "spvd"
-    planner: str = "ompl"
+    completer: str = defaults.DEFAULT_COMPLETER
+    planner: str = defaults.DEFAULT_PLANNER
     policies: tuple[str, ...] = ("coverage",)
-    gripper: str = "inspire"
+    gripper: str = defaults.DEFAULT_GRIPPER
     seed: int = 0
     max_interactions: int = 20
-    arm: bool = True
+    arm: bool = defaults.ARM
     n_points: int = 2048
     episode: dict[str, Any] = field(default_factory=dict)
 
@@ -126,7 +125,6 @@ def _init_worker(threads: int) -> None:
 
 
 def _check(cfg: BenchConfig) -> None:
-    from ..explore.episode import ADAPTIVE
     from ..geometry.catalogue import object_names
     from ..plugins import get_registry
 
@@ -141,8 +139,7 @@ def _check(cfg: BenchConfig) -> None:
     reg.get("completer", cfg.completer)
     reg.get("planner", cfg.planner)
     for m in cfg.modes:
-        if m != ADAPTIVE:
-            reg.get("contact_mode", m)
+        reg.get("contact_mode", m)
     for p in cfg.policies:
         if p not in ("coverage", "spread"):
             raise InputError(f"policy must be 'coverage' or 'spread', got {p!r}")

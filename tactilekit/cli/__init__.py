@@ -9,18 +9,7 @@ import warnings
 import typer
 
 from .. import __version__
-from . import (
-    bench_cmd,
-    complete_cmd,
-    explore_cmd,
-    generate_cmd,
-    objects_cmd,
-    plugins_cmd,
-    record_cmd,
-    touch_cmd,
-    train_cmd,
-)
-from .common import EXIT_FAILED, handle_errors, run_app
+from .common import EXIT_FAILED, run_app
 
 
 def _version(value: bool) -> None:
@@ -30,7 +19,7 @@ def _version(value: bool) -> None:
 
 
 def build_app() -> typer.Typer:
-    """The app with the built-in commands and those plugins add."""
+    """The app with every plugin's commands, tactilekit's own (internal plugins) first."""
     app = typer.Typer(
         name="tactilekit",
         help="Tactile-only 3D shape reconstruction with a dexterous hand.",
@@ -47,51 +36,43 @@ def build_app() -> typer.Typer:
     ) -> None:
         """Tactile-only 3D shape reconstruction with a dexterous hand."""
 
-    app.add_typer(plugins_cmd.app, name="plugins")
-    app.add_typer(objects_cmd.app, name="objects")
-    app.add_typer(record_cmd.app, name="record")
-    app.command("explore")(handle_errors(explore_cmd.explore))
-    app.command("touch")(handle_errors(touch_cmd.touch))
-    app.command("generate")(handle_errors(generate_cmd.generate))
-    app.command("train")(handle_errors(train_cmd.train))
-    app.command("benchmark")(handle_errors(bench_cmd.benchmark))
-    app.command("report")(handle_errors(bench_cmd.report))
-    app.command("complete")(handle_errors(complete_cmd.complete))
-    app.command("eval-completion")(handle_errors(complete_cmd.eval_completion))
-    _add_plugin_commands(app)
+    _add_commands(app)
     return app
 
 
-def _command_names(app: typer.Typer) -> set[str]:
-    names = {c.name or (c.callback.__name__ if c.callback else "") for c in app.registered_commands}
-    return names | {g.name for g in app.registered_groups if g.name}
+def _name(info: object) -> str:
+    callback = getattr(info, "callback", None)
+    return getattr(info, "name", None) or (callback.__name__ if callback else "")
 
 
-def _add_plugin_commands(app: typer.Typer) -> None:
+def _add_commands(app: typer.Typer) -> None:
+    """Call every ``tactilekit_register_commands``; a name already taken is refused.
+
+    tactilekit's own command modules are internal plugins registered first, so a
+    plugin cannot replace a built-in command.
+    """
     from ..plugins import get_registry
 
-    pm = get_registry().plugin_manager
-    if pm is None:
-        return
-    taken = _command_names(app)
-    for impl in pm.hook.tactilekit_register_commands.get_hookimpls():
+    registry = get_registry()
+    taken: dict[str, object] = {}
+    for provider, function in registry.hookimpls("tactilekit_register_commands"):
         n_cmd, n_grp = len(app.registered_commands), len(app.registered_groups)
         try:
-            impl.function(app=app)
+            function(app=app)
         except Exception as exc:  # one plugin's commands must not take the CLI down
-            warnings.warn(f"tactilekit: plugin {impl.plugin_name!r} commands: {exc}", stacklevel=1)
+            registry.add_broken(provider, f"tactilekit_register_commands: {exc!r}")
+            warnings.warn(f"tactilekit: {provider} commands: {exc}", stacklevel=1)
             continue
         for seq, start in ((app.registered_commands, n_cmd), (app.registered_groups, n_grp)):
             for info in list(seq[start:]):
-                name = info.name or (getattr(info, "callback", None) or (lambda: 0)).__name__
+                name = _name(info)
                 if name in taken:
                     seq.remove(info)
-                    warnings.warn(
-                        f"tactilekit: plugin {impl.plugin_name!r} command {name!r} refused:"
-                        " the name is taken",
-                        stacklevel=1,
-                    )
-                taken.add(name)
+                    why = f"command {name!r} refused: the name is taken by {taken[name]}"
+                    registry.add_broken(provider, why)
+                    warnings.warn(f"tactilekit: {provider} {why}", stacklevel=1)
+                else:
+                    taken[name] = provider
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,18 +4,67 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.console import Console
 
-from .common import UI, Debug, Json, Quiet, Seed
+from .. import defaults
+from ..hookspecs import hookimpl
+from .common import UI, Debug, Json, Quiet, Seed, handle_errors
 
 
 def _split(value: str) -> tuple[str, ...]:
     return tuple(v.strip() for v in value.split(",") if v.strip())
 
 
+#: The options a --config file may set, each the name of a ``benchmark`` parameter.
+CONFIG_KEYS = (
+    "objects",
+    "modes",
+    "trials",
+    "completer",
+    "planner",
+    "policies",
+    "gripper",
+    "max_interactions",
+    "arm",
+    "seed",
+    "episode",
+)
+
+
+def _read_config(path: Path) -> dict[str, Any]:
+    from ..errors import InputError
+
+    try:
+        opts = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read config {path}: {exc}") from None
+    if not isinstance(opts, dict):
+        raise InputError(f"config {path} must be a JSON object of options")
+    unknown = sorted(set(opts) - set(CONFIG_KEYS))
+    if unknown:
+        raise InputError(
+            f"config {path}: unknown option(s) {', '.join(unknown)};"
+            f" known: {', '.join(CONFIG_KEYS)}"
+        )
+    return opts
+
+
+def _merged(ctx: typer.Context, config: dict[str, Any], name: str, value: Any) -> Any:
+    """A flag given on the command line, else the config file's value, else the default."""
+    source = ctx.get_parameter_source(name)
+    given = source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP")
+    if given or name not in config:
+        return value
+    got = config[name]
+    # A list in the file and a comma-separated string on the command line are the same.
+    return ",".join(str(v) for v in got) if isinstance(got, list) else got
+
+
 def benchmark(
+    ctx: typer.Context,
     results: Path = typer.Option(
         Path("runs/benchmark/results.jsonl"),
         "--results",
@@ -24,18 +73,22 @@ def benchmark(
     ),
     objects: str = typer.Option("all", "--objects", help="Comma-separated, or 'all' (nine)."),
     modes: str = typer.Option(
-        "grasp,grazing,rolling",
+        ",".join(defaults.PAPER_MODES),
         "--modes",
-        help="Contact modes, comma-separated; 'adaptive' allowed.",
+        help="Contact modes, comma-separated (see `tactilekit plugins list`).",
     ),
     trials: str = typer.Option("0,1,2,3,4", "--trials", help="Initial poses (0-4)."),
-    completer: str = typer.Option("spvd", "--completer", "-c"),
-    planner: str = typer.Option("ompl", "--planner", "-p"),
+    completer: str = typer.Option(defaults.DEFAULT_COMPLETER, "--completer", "-c"),
+    planner: str = typer.Option(defaults.DEFAULT_PLANNER, "--planner", "-p"),
     policies: str = typer.Option("coverage", "--policies", help="coverage and/or spread."),
-    gripper: str = typer.Option("inspire", "--gripper", "-g"),
+    gripper: str = typer.Option(defaults.DEFAULT_GRIPPER, "--gripper", "-g"),
     max_interactions: int = typer.Option(20, "--max-interactions", min=1),
-    arm: bool = typer.Option(True, "--arm/--floating"),
-    config: Path = typer.Option(None, "--config", help="JSON file with any of these options."),
+    arm: bool = typer.Option(defaults.ARM, "--arm/--floating"),
+    config: Path = typer.Option(
+        None,
+        "--config",
+        help="JSON file with any of these options; a flag given on the command line wins.",
+    ),
     workers: int = typer.Option(1, "--workers", "-j", min=1, help="Local processes."),
     executor: str = typer.Option("local", "--executor", help="local or ray."),
     address: str = typer.Option(None, "--address", help="Ray cluster address."),
@@ -51,35 +104,35 @@ def benchmark(
     from ..plugins import get_registry
 
     ui = UI(json=json_, quiet=quiet, debug=debug)
-    opts = {}
-    if config is not None:
-        try:
-            opts = json.loads(config.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"cannot read config {config}: {exc}") from None
-    objs = opts.get("objects") or (list(object_names()) if objects == "all" else _split(objects))
+    opts = _read_config(config) if config is not None else {}
+
+    def pick(name: str, value: Any) -> Any:
+        return _merged(ctx, opts, name, value)
+
+    objects, trials = pick("objects", objects), pick("trials", trials)
+    objs = list(object_names()) if objects == "all" else _split(str(objects))
     reg = get_registry()
-    mode_list = [
-        m if m == "adaptive" else reg.get("contact_mode", m).name
-        for m in (opts.get("modes") or _split(modes))
-    ]
+    mode_list = [reg.get("contact_mode", m).name for m in _split(str(pick("modes", modes)))]
     try:
-        trial_list = tuple(int(t) for t in (opts.get("trials") or _split(trials)))
+        trial_list = tuple(int(t) for t in _split(str(trials)))
     except ValueError:
         raise InputError(f"--trials must be integers, got {trials!r}") from None
-    cfg = BenchConfig(
-        objects=tuple(objs),
-        modes=tuple(mode_list),
-        trials=trial_list,
-        completer=opts.get("completer", completer),
-        planner=opts.get("planner", planner),
-        policies=tuple(opts.get("policies") or _split(policies)),
-        gripper=opts.get("gripper", gripper),
-        seed=int(opts.get("seed", seed)),
-        max_interactions=int(opts.get("max_interactions", max_interactions)),
-        arm=bool(opts.get("arm", arm)),
-        episode=opts.get("episode", {}),
-    )
+    try:
+        cfg = BenchConfig(
+            objects=tuple(objs),
+            modes=tuple(mode_list),
+            trials=trial_list,
+            completer=str(pick("completer", completer)),
+            planner=str(pick("planner", planner)),
+            policies=_split(str(pick("policies", policies))),
+            gripper=str(pick("gripper", gripper)),
+            seed=int(pick("seed", seed)),
+            max_interactions=int(pick("max_interactions", max_interactions)),
+            arm=bool(pick("arm", arm)),
+            episode=dict(opts.get("episode", {})),
+        )
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"bad benchmark option: {exc}") from None
     n = len(cfg.trial_list())
     ui.log(f"{n} trials -> {results} ({executor}, {workers} worker(s)); Ctrl-C keeps results")
 
@@ -135,3 +188,10 @@ def report(
         console.print(f"-> {data['report']}, {len(data['figures'])} figures")
 
     ui.result(data, render)
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    """Built-in commands, registered like a plugin's."""
+    app.command("benchmark")(handle_errors(benchmark))
+    app.command("report")(handle_errors(report))

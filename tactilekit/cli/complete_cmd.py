@@ -9,6 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from ..hookspecs import hookimpl
 from .common import UI, Debug, Json, Quiet, Seed, rng_from_seed
 
 CompleterOpt = typer.Option("spvd", "--completer", "-c", help="Completer plugin name.")
@@ -129,3 +130,13 @@ def eval_completion(
         | {"results": {n: {k: v for k, v in r.items() if k != "rows"} for n, r in results.items()}},
         render,
     )
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    """``tactilekit complete`` and ``eval-completion`` (built-ins, registered like a
+    plugin's commands)."""
+    from .common import handle_errors
+
+    app.command("complete")(handle_errors(complete))
+    app.command("eval-completion")(handle_errors(eval_completion))

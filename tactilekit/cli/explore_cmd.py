@@ -8,27 +8,38 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .common import UI, Debug, Json, Quiet, Seed
+from .. import defaults
+from ..hookspecs import hookimpl
+from .common import UI, Debug, Json, Quiet, Seed, handle_errors
 
 
 def explore(
-    gripper: str = typer.Option("inspire", "--gripper", "-g", help="Gripper plugin."),
+    gripper: str = typer.Option(
+        defaults.DEFAULT_GRIPPER, "--gripper", "-g", help="Gripper plugin."
+    ),
     mode: str = typer.Option(
-        "rolling", "--mode", "-m", help="Contact mode (grasp, grazing, rolling) or 'adaptive'."
+        defaults.DEFAULT_MODE,
+        "--mode",
+        "-m",
+        help="Contact mode, a name or alias from `tactilekit plugins list`.",
     ),
     object_: str = typer.Option(
-        "ball-small", "--object", "-o", help="Catalogue name or mesh file."
+        defaults.DEFAULT_OBJECT, "--object", "-o", help="Catalogue name or mesh file."
     ),
     units: str = typer.Option("m", "--units", help="Units of a mesh file: m or mm."),
-    completer: str = typer.Option("spvd", "--completer", "-c", help="Completer plugin."),
-    planner: str = typer.Option("ompl", "--planner", "-p", help="Planner plugin."),
+    completer: str = typer.Option(
+        defaults.DEFAULT_COMPLETER, "--completer", "-c", help="Completer plugin."
+    ),
+    planner: str = typer.Option(
+        defaults.DEFAULT_PLANNER, "--planner", "-p", help="Planner plugin."
+    ),
     policy: str = typer.Option(
         "coverage", "--policy", help="coverage (the paper's) or spread (diffusion samples)."
     ),
     max_interactions: int = typer.Option(20, "--max-interactions", min=1),
     trial: int = typer.Option(0, "--trial", min=0, help="Initial robot pose (0-4)."),
     arm: bool = typer.Option(
-        True, "--arm/--floating", help="UR5e with IK and planning, or a floating hand."
+        defaults.ARM, "--arm/--floating", help="UR5e with IK and planning, or a floating hand."
     ),
     out: Path = typer.Option(Path("runs/explore"), "--out", help="Output directory."),
     seed: Seed = 0,
@@ -98,3 +109,9 @@ def explore(
     ui.result(data, render)
     if summary["stop_reason"] == "no-contact":
         raise typer.Exit(1)
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    """Built-in commands, registered like a plugin's."""
+    app.command("explore")(handle_errors(explore))

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from .. import defaults
+from ..hookspecs import hookimpl
 from .common import UI, Debug, Json, Quiet, Seed
 
 
@@ -16,9 +18,9 @@ def generate(
     test: int = typer.Option(15, "--test", help="Test meshes per category."),
     interactions: int = typer.Option(20, "--interactions", help="Touches per mesh.", min=1),
     modes: str = typer.Option(
-        "grasp", "--modes", help="Contact modes to draw from, comma-separated (grasp,grazing,...)."
+        defaults.DEFAULT_TOUCH_MODE, "--modes", help="Contact modes to draw from, comma-separated."
     ),
-    gripper: str = typer.Option("inspire", "--gripper", "-g"),
+    gripper: str = typer.Option(defaults.DEFAULT_GRIPPER, "--gripper", "-g"),
     categories: str = typer.Option("ball,box,cylinder", "--categories"),
     workers: int = typer.Option(0, "--workers", "-j", help="Processes (0: one per core, <= 4)."),
     seed: Seed = 0,
@@ -79,3 +81,11 @@ def generate(
             f" contacts in {counts['shards']} shards -> {out}"
         ),
     )
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    """``tactilekit generate`` (a built-in, registered like a plugin's commands)."""
+    from .common import handle_errors
+
+    app.command("generate")(handle_errors(generate))

@@ -8,6 +8,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from ..hookspecs import hookimpl
 from .common import UI, Debug, Json, Quiet, handle_errors
 
 app = typer.Typer(help="The object catalogue and user meshes.", no_args_is_help=True)
@@ -73,3 +74,12 @@ def show(
         "picture": str(out),
     }
     ui.result(data, lambda c: c.print(f"{shape.name}: extent {data['extent_mm']} mm -> {out}"))
+
+
+_group = app
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    """``tactilekit objects`` (a built-in, registered like a plugin's commands)."""
+    app.add_typer(_group, name="objects")

@@ -9,6 +9,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from ..hookspecs import hookimpl
 from .common import UI, Debug, Json, Quiet, handle_errors
 
 app = typer.Typer(help="Inspect MCAP episode recordings.", no_args_is_help=True)
@@ -59,3 +60,12 @@ def show(
 
 def _fmt(v: object) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+_group = app
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    """``tactilekit record`` (a built-in, registered like a plugin's commands)."""
+    app.add_typer(_group, name="record")

@@ -7,16 +7,20 @@ from pathlib import Path
 import numpy as np
 import typer
 
+from .. import defaults
+from ..hookspecs import hookimpl
 from .common import UI, Debug, Json, Quiet, Seed, rng_from_seed
 
 
 def touch(
-    gripper: str = typer.Option("inspire", "--gripper", "-g", help="Gripper plugin."),
+    gripper: str = typer.Option(
+        defaults.DEFAULT_GRIPPER, "--gripper", "-g", help="Gripper plugin."
+    ),
     mode: str = typer.Option(
-        "grasp-release",
+        defaults.DEFAULT_TOUCH_MODE,
         "--mode",
         "-m",
-        help="Contact mode: grasp, grazing, rolling (or full names).",
+        help="Contact mode, a name or alias from `tactilekit plugins list`.",
     ),
     object_: str = typer.Option(
         "ball-small", "--object", "-o", help="Catalogue name or mesh file."
@@ -85,3 +89,11 @@ def touch(
     )
     if not result.interaction.contact:
         raise typer.Exit(1)
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    """``tactilekit touch`` (a built-in, registered like a plugin's commands)."""
+    from .common import handle_errors
+
+    app.command("touch")(handle_errors(touch))

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
 from ..errors import InputError
 from ..fileio import atomic_write
 from ..types import TactileCloud
@@ -67,7 +68,7 @@ class MeshRecord:
     category: str
     mesh_id: int
     dimensions: np.ndarray
-    modes: str = "grasp-release"
+    modes: str = defaults.DEFAULT_TOUCH_MODE
 
 
 def write_shard(path: str | Path, records: Sequence[MeshRecord]) -> None:

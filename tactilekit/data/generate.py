@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
 from ..errors import InputError
 from .dataset import DATASET_SCHEMA_VERSION, MeshRecord, write_manifest, write_shard
 
@@ -41,8 +42,8 @@ class GenerateConfig:
     categories: tuple[str, ...] = ("ball", "box", "cylinder")
     counts: dict[str, int] = field(default_factory=lambda: {"train": 100, "val": 15, "test": 15})
     interactions: int = 20
-    modes: tuple[str, ...] = ("grasp-release",)
-    gripper: str = "inspire"
+    modes: tuple[str, ...] = (defaults.DEFAULT_TOUCH_MODE,)
+    gripper: str = defaults.DEFAULT_GRIPPER
     gt_points: int = 2048
     standoff: float = 0.04
     size_range: tuple[float, float] = (0.04, 0.12)

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import defaults
+
 
 @dataclass
 class Convergence:
@@ -20,8 +22,8 @@ class Convergence:
         How many consecutive small changes are needed.
     """
 
-    threshold: float = 0.003
-    k: int = 3
+    threshold: float = defaults.CONVERGENCE_THRESHOLD
+    k: int = defaults.CONVERGENCE_K
     history: list[float] = field(default_factory=list)
     _previous: np.ndarray | None = None
 

@@ -18,8 +18,8 @@ The paper's loop (section IV-A) with OMPL in place of cuRobo:
 
 Beyond the paper: ``policy="spread"`` scores candidates by the spread of several
 diffusion samples (uncertainty of the model itself) instead of the coverage distance,
-and ``mode="adaptive"`` chooses the contact mode per interaction from the predicted
-local curvature at the target.
+and a contact mode that selects (the ``adaptive`` plugin) picks the mode of each touch
+from the predicted surface at its target (:meth:`ContactMode.select`).
 """
 
 from __future__ import annotations
@@ -31,15 +31,15 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
 from ..errors import ExecutionError, InputError
-from ..interfaces import Completer, ContactMode, Gripper, Planner, PlanningProblem
+from ..interfaces import Completer, ContactMode, Planner, PlanningProblem
 from ..types import Belief, TactileCloud, Trajectory
 from .candidates import CandidateConfig, Candidates, information_gain, sample_candidates
 from .convergence import Convergence
 
 #: Per-joint weights of C_motion: the base and shoulder move the most mass.
 DEFAULT_JOINT_WEIGHTS = (1.0, 1.0, 1.0, 0.5, 0.5, 0.5)
-ADAPTIVE = "adaptive"
 
 
 @dataclass
@@ -52,13 +52,13 @@ class ExploreConfig:
     policy: str = "coverage"  # or "spread"
     candidates: CandidateConfig = field(default_factory=CandidateConfig)
     joint_weights: tuple[float, ...] = DEFAULT_JOINT_WEIGHTS
-    convergence_threshold: float = 0.002
-    convergence_k: int = 3
+    convergence_threshold: float = defaults.CONVERGENCE_THRESHOLD
+    convergence_k: int = defaults.CONVERGENCE_K
     # RRTConnect finds a feasible arm path in well under 0.5 s; a query it has not
     # solved by then is usually blocked, and each such time-out costs the whole limit.
     planner_time: float = 0.5
     max_plans: int = 6
-    arm: bool = True
+    arm: bool = defaults.ARM
     retreat: float = 0.05
     # A touch that measured nothing is evidence of free space where the belief put
     # surface: candidates aiming within this distance of its target get no gain.
@@ -119,23 +119,6 @@ class EpisodeResult:
             "contact_volume_per_interaction_mm3": float(np.mean(vols)) if vols else 0.0,
             "wall_time_s": self.wall_time,
         }
-
-
-def local_mode(belief: Belief, target: np.ndarray, radius: float = 0.025) -> str:
-    """The adaptive policy: roll on curved patches, graze flat ones.
-
-    The paper found palm-rolling strongest on curved surfaces and weak on flat ones
-    (the palm is small and concave), where finger-grazing did best. The local
-    curvature proxy is the smallest PCA eigenvalue share of the predicted points
-    within ``radius`` of the target.
-    """
-    d = np.linalg.norm(belief.points - target, axis=1)
-    nb = belief.points[d < radius]
-    if len(nb) < 8:
-        return "finger-grazing"
-    ev = np.linalg.eigvalsh(np.cov((nb - nb.mean(axis=0)).T))
-    flatness = ev[0] / max(ev.sum(), 1e-18)
-    return "palm-rolling" if flatness > 0.01 else "finger-grazing"
 
 
 def _spread_gain(belief: Belief, cand: Candidates, sigma: float) -> np.ndarray:
@@ -314,8 +297,7 @@ class Explorer:
         return clear
 
     # -- the loop ---------------------------------------------------------------------
-    def _touch(self, index: int, mode_name: str) -> tuple[TactileCloud, dict[str, Any]]:
-        mode = self.modes[mode_name]
+    def _touch(self, index: int, mode: ContactMode) -> tuple[TactileCloud, dict[str, Any]]:
         inter = mode.run(self.robot, index, self.rng)
         frame = inter.frame
         frame.time = frame.time - (frame.time.min() if len(frame) else 0.0) + self.clock
@@ -406,11 +388,13 @@ class Explorer:
         conv = Convergence(cfg.convergence_threshold, cfg.convergence_k)
         completion_seed = int(self.rng.integers(2**31))
         self.robot.reset_palm_pose(start_pose)
-        first_mode = "finger-grazing" if self.mode == ADAPTIVE else self.mode
+        # A selecting mode (adaptive) names the concrete mode of each touch.
+        episode_mode = self.modes[self.mode]
+        next_mode = episode_mode.select(self.robot.gripper, None, None, None)
         cloud = TactileCloud()
         rows: list[dict[str, Any]] = []
         belief: Belief | None = None
-        stop, next_mode = "max-interactions", first_mode
+        stop = "max-interactions"
         pose = start_pose
         fallbacks = [np.asarray(p, np.float64) for p in fallback_poses]
         decision: Decision | None = None
@@ -505,9 +489,8 @@ class Explorer:
                 self._execute(decision.trajectory)
             else:
                 self.robot.reset_palm_pose(pose)
-            if self.mode == ADAPTIVE:
-                target = pose[:3, 3] + cfg.candidates.standoff * pose[:3, 2]
-                next_mode = local_mode(belief, target)
+            target = pose[:3, 3] + cfg.candidates.standoff * pose[:3, 2]
+            next_mode = episode_mode.select(self.robot.gripper, belief, target, -pose[:3, 2])
         return EpisodeResult(
             rows,
             belief,
@@ -556,9 +539,3 @@ def start_pose_for_trial(shape: Any, trial: int, standoff: float = 0.04) -> np.n
         dirs.append((np.cos(a) * 0.7071, np.sin(a) * 0.7071, 0.7071))
     d = np.array(dirs[trial % len(dirs)])
     return facing_pose(shape, d, standoff, yaw=np.pi / 2 if trial else 0.0)
-
-
-def check_gripper_modes(gripper: Gripper, mode: str, modes: dict[str, ContactMode]) -> None:
-    names = ["finger-grazing", "palm-rolling"] if mode == ADAPTIVE else [mode]
-    for n in names:
-        modes[n].check(gripper)

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, defaults
 from ..jsonable import jsonable
-from .episode import ADAPTIVE, EpisodeResult, ExploreConfig, Explorer, check_gripper_modes
+from .episode import EpisodeResult, ExploreConfig, Explorer
 from .episode import start_pose_for_trial as _start_pose
 
 SUMMARY_SCHEMA_VERSION = 1
@@ -22,11 +22,11 @@ SUMMARY_SCHEMA_VERSION = 1
 class EpisodeSpec:
     """Names and numbers that define an episode; with the seed, it is reproducible."""
 
-    object: str = "ball-small"
-    gripper: str = "inspire"
-    mode: str = "palm-rolling"
-    completer: str = "spvd"
-    planner: str = "ompl"
+    object: str = defaults.DEFAULT_OBJECT
+    gripper: str = defaults.DEFAULT_GRIPPER
+    mode: str = defaults.DEFAULT_MODE
+    completer: str = defaults.DEFAULT_COMPLETER
+    planner: str = defaults.DEFAULT_PLANNER
     trial: int = 0
     seed: int = 0
     units: str = "m"
@@ -59,10 +59,9 @@ def run_episode(
     reg = get_registry()
     shape = load_object(spec.object, units=spec.units)
     gripper = reg.create("gripper", spec.gripper)
-    mode = spec.mode if spec.mode == ADAPTIVE else reg.get("contact_mode", spec.mode).name
-    names = ["finger-grazing", "palm-rolling"] if mode == ADAPTIVE else [mode]
-    modes = {n: reg.create("contact_mode", n) for n in names}
-    check_gripper_modes(gripper, mode, modes)
+    contact_mode = reg.create("contact_mode", spec.mode)
+    contact_mode.check(gripper)
+    mode, modes = contact_mode.name, {contact_mode.name: contact_mode}
     planner = reg.create("planner", spec.planner)
     completer = completer or reg.create("completer", spec.completer)
     rng = np.random.default_rng(spec.seed)

@@ -198,3 +198,46 @@ def test_arm_labels_use_the_papers_abbreviations():
 
     assert short("grasp-release") == "GR" and short("adaptive") == "AD"
     assert short("palm-rolling+spread") == "PR+spread" and short("my-mode") == "my-mode"
+
+
+def test_flags_beat_the_config_file_which_beats_the_defaults(tmp_path, monkeypatch):
+    import tactilekit.bench.runner as runner
+    from tactilekit import defaults
+
+    seen = []
+
+    def fake_run(results, cfg, **kwargs):
+        seen.append(cfg)
+        return {"trials": 0, "done": 0, "failed": 0, "corrupt_lines": [], "other_version": 0}
+
+    monkeypatch.setattr(runner, "run_benchmark", fake_run)
+    config = tmp_path / "bench.json"
+    config.write_text(
+        json.dumps(
+            {
+                "completer": "gpis",
+                "max_interactions": 5,
+                "modes": ["grazing", "adaptive"],
+                "arm": False,
+                "objects": ["box-small"],
+                "trials": [1, 2],
+            }
+        )
+    )
+    base = ["benchmark", "--results", str(tmp_path / "r.jsonl"), "--config", str(config)]
+    cli = CliRunner()
+    res = cli.invoke(build_app(), [*base, "--completer", "superquadric", "--arm", "--trials", "3"])
+    assert res.exit_code == 0, res.stderr
+    cfg = seen[-1]
+    # Given on the command line: the flag, even where it equals the default (--arm).
+    assert cfg.completer == "superquadric" and cfg.arm is True and cfg.trials == (3,)
+    # Only in the file: the file's.
+    assert cfg.max_interactions == 5 and cfg.objects == ("box-small",)
+    assert cfg.modes == ("finger-grazing", "adaptive")
+    # Neither: the one default.
+    assert cfg.planner == defaults.DEFAULT_PLANNER and cfg.gripper == defaults.DEFAULT_GRIPPER
+    res = cli.invoke(build_app(), base)
+    assert res.exit_code == 0 and seen[-1].arm is False and seen[-1].completer == "gpis"
+    config.write_text(json.dumps({"max_interaction": 5}))
+    res = cli.invoke(build_app(), base)
+    assert res.exit_code == 2 and "unknown option(s) max_interaction" in res.stderr

@@ -108,3 +108,95 @@ def test_keyboard_interrupt_exit_130(monkeypatch, run):
 
     monkeypatch.setattr("tactilekit.cli.plugins_cmd.get_registry", interrupt)
     assert run("plugins", "list").exit_code == 130
+
+
+def _plugin(**hooks):
+    return types.SimpleNamespace(**{k: hookimpl(v) for k, v in hooks.items()})
+
+
+def test_plugins_list_shows_each_broken_plugin_with_its_reason_and_exits_0(monkeypatch):
+    from tactilekit.interfaces import Planner, PlanResult
+
+    class Ompl(Planner):
+        name = "ompl"  # the built-in's name
+
+        def plan(self, problem):
+            return PlanResult(None, "never")
+
+    def boom(register):
+        raise RuntimeError("kaput")
+
+    future = _plugin(tactilekit_register_planners=lambda register: None)
+    future.TACTILEKIT_PLUGIN_API = "2.0"
+    extra = [
+        ("clash", _plugin(tactilekit_register_planners=lambda register: register(Ompl))),
+        ("future", future),
+        ("raises", _plugin(tactilekit_register_planners=boom)),
+    ]
+    monkeypatch.setattr(plugins, "_REGISTRY", plugins.load_registry(extra))
+    runner = CliRunner()
+    res = runner.invoke(build_app(), ["plugins", "list", "--json"])
+    assert res.exit_code == 0
+    data = json.loads(res.stdout)
+    errors = {b["plugin"]: b["error"] for b in data["broken"]}
+    assert "clashes with 'ompl' from plugin 'planner_ompl' (tactilekit" in errors["clash"]
+    assert "plugin API 2.0" in errors["future"]
+    assert "RuntimeError: kaput" in errors["raises"]
+    assert data["plugin_api"] == plugins.PLUGIN_API
+    ompl = [p for p in data["plugins"] if p["name"] == "ompl"]
+    assert [p["distribution"] for p in ompl] == ["tactilekit"]
+    table = runner.invoke(build_app(), ["plugins", "list"])
+    assert table.exit_code == 0
+    assert "broken: plugin 'future'" in table.stdout and "kaput" in table.stdout
+
+
+def test_a_commands_hook_that_raises_is_listed_and_the_cli_works(monkeypatch):
+    def tactilekit_register_commands(app):
+        raise RuntimeError("no commands today")
+
+    p = _plugin(tactilekit_register_commands=tactilekit_register_commands)
+    monkeypatch.setattr(plugins, "_REGISTRY", plugins.load_registry([("cmds", p)]))
+    with pytest.warns(UserWarning, match="no commands today"):
+        app = build_app()
+    res = CliRunner().invoke(app, ["plugins", "list", "--json"])
+    assert res.exit_code == 0
+    [broken] = json.loads(res.stdout)["broken"]
+    assert broken["plugin"] == "cmds" and "no commands today" in broken["error"]
+
+
+def test_train_comes_from_the_spvd_plugin(monkeypatch):
+    runner = CliRunner()
+    assert runner.invoke(build_app(), ["train", "--help"]).exit_code == 0
+    monkeypatch.setattr(plugins, "_REGISTRY", plugins.load_registry(disabled=["completer_spvd"]))
+    res = runner.invoke(build_app(), ["train", "--help"])
+    assert res.exit_code == 2 and "train" in res.stderr
+
+
+def test_a_disabled_name_says_so_and_exits_2(monkeypatch):
+    monkeypatch.setenv(plugins.DISABLE_ENV, "rolling")
+    monkeypatch.setattr(plugins, "_REGISTRY", None)
+    args = ["touch", "--mode", "rolling", "--object", "ball-small"]
+    res = CliRunner().invoke(build_app(), args)
+    assert res.exit_code == 2
+    assert "contact mode 'rolling' is disabled by TACTILEKIT_DISABLE_PLUGINS" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_one_default_each_for_convergence_and_the_arm():
+    import inspect
+
+    from tactilekit import defaults
+    from tactilekit.bench.runner import BenchConfig
+    from tactilekit.cli import bench_cmd, explore_cmd
+    from tactilekit.explore.convergence import Convergence
+    from tactilekit.explore.episode import ExploreConfig
+
+    assert ExploreConfig().convergence_threshold == Convergence().threshold
+    assert Convergence().threshold == defaults.CONVERGENCE_THRESHOLD
+    arms = {
+        ExploreConfig().arm,
+        BenchConfig(objects=()).arm,
+        inspect.signature(explore_cmd.explore).parameters["arm"].default.default,
+        inspect.signature(bench_cmd.benchmark).parameters["arm"].default.default,
+    }
+    assert arms == {defaults.ARM}

@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tactilekit.cli import build_app
-from tactilekit.explore.episode import ExploreConfig, local_mode
+from tactilekit.explore.episode import ExploreConfig
 from tactilekit.explore.run import EpisodeSpec, run_episode
 from tactilekit.record import read_recording
 from tactilekit.types import Belief
@@ -54,15 +54,6 @@ def test_same_seed_same_episode():
     b = run_episode(spec, ExploreConfig(**cfg))[0]
     assert [r["contacts"] for r in a.interactions] == [r["contacts"] for r in b.interactions]
     np.testing.assert_allclose(a.belief.points, b.belief.points)
-
-
-def test_adaptive_mode_rolls_on_curves_and_grazes_flats():
-    rng = np.random.default_rng(0)
-    u = rng.normal(size=(4000, 3))
-    ball = 0.03 * u / np.linalg.norm(u, axis=1, keepdims=True)
-    assert local_mode(Belief(ball), ball[0]) == "palm-rolling"
-    flat = np.c_[rng.uniform(-0.03, 0.03, (4000, 2)), np.zeros(4000)]
-    assert local_mode(Belief(flat), flat[0]) == "finger-grazing"
 
 
 def test_cli_explore_floating_and_errors(tmp_path):

@@ -10,9 +10,10 @@ from typing import Any
 
 from tactilekit import hookimpl
 
+from .cli import tactilekit_register_commands
 from .completer import DEFAULT_CHECKPOINT, SPVDCompleter
 
-__all__ = ["DEFAULT_CHECKPOINT", "SPVDCompleter"]
+__all__ = ["DEFAULT_CHECKPOINT", "SPVDCompleter", "tactilekit_register_commands"]
 
 
 @hookimpl

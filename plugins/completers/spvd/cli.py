@@ -1,0 +1,119 @@
+"""``tactilekit train``: the spvd plugin's command to train its model (resumable).
+
+It comes through the plugin's ``tactilekit_register_commands`` hook, so the command
+line has it exactly when the spvd completer is installed and enabled.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from tactilekit import hookimpl
+from tactilekit.cli.common import UI, Debug, Json, Quiet, Seed, handle_errors
+
+
+def train(
+    data: Path = typer.Option(
+        Path("data/primitives"), "--data", "-d", help="Dataset from `tactilekit generate`."
+    ),
+    out: Path = typer.Option(Path("runs/spvd"), "--out", "-o", help="Checkpoints and log."),
+    steps: int = typer.Option(None, "--steps", help="Optimiser steps (or --epochs)."),
+    epochs: float = typer.Option(None, "--epochs", help="Passes over the training samples."),
+    batch_size: int = typer.Option(8, "--batch-size", "-b", min=1),
+    lr: float = typer.Option(5e-4, "--lr", help="Peak learning rate."),
+    max_time_min: float = typer.Option(
+        None, "--max-time-min", help="Stop (saving) after this many minutes."
+    ),
+    init: Path = typer.Option(
+        None, "--init", help="Fine-tune: start from this checkpoint's weights."
+    ),
+    t_max: int = typer.Option(
+        None,
+        "--t-max",
+        min=0,
+        help="Train on diffusion steps 0..T_MAX only (for sampling from a prior).",
+    ),
+    prior: str = typer.Option(
+        None, "--prior", help="Prior completer written into the checkpoint's sampler."
+    ),
+    resume: bool = typer.Option(
+        True, "--resume/--restart", help="Continue from OUT/last.safetensors if it is there."
+    ),
+    seed: Seed = 0,
+    json_: Json = False,
+    quiet: Quiet = False,
+    debug: Debug = False,
+) -> None:
+    """Train SPVD on a generated dataset; rerun the same command to resume."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from .train import TrainOptions
+    from .train import train as run
+
+    if steps is None and epochs is None:
+        epochs = 20.0
+    ui = UI(json=json_, quiet=quiet, debug=debug)
+    opts = TrainOptions(
+        max_time=None if max_time_min is None else 60.0 * max_time_min,
+        t_max=t_max,
+        sampler_prior=prior,
+    )
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        "loss {task.fields[loss]}",
+        console=ui.err,
+        disable=quiet,
+    ) as progress:
+        task = progress.add_task("steps", total=None, loss="-")
+
+        def on_step(d: dict) -> None:
+            progress.update(
+                task,
+                completed=d.get("step", 0),
+                total=d.get("total"),
+                loss=f"{d['loss']:.4f}" if "loss" in d else "-",
+            )
+
+        result = run(
+            str(data),
+            out,
+            steps=steps,
+            epochs=epochs,
+            batch_size=batch_size,
+            lr=lr,
+            seed=seed,
+            resume=resume,
+            progress=on_step,
+            options=opts,
+            init=init,
+        )
+    summary = {
+        "step": result.step,
+        "total_steps": result.total_steps,
+        "finished": result.finished,
+        "loss": result.loss,
+        "val_loss": result.val_loss,
+        "model": str(result.model_path),
+        "last": str(result.last_path),
+        "log": str(result.log_path),
+        "elapsed_s": result.elapsed,
+    }
+    ui.result(
+        summary,
+        lambda c: c.print(
+            f"step {result.step}/{result.total_steps} loss {result.loss:.4f}"
+            + (f" val {result.val_loss:.4f}" if result.val_loss is not None else "")
+            + f" -> {result.model_path}"
+            + ("" if result.finished else " (stopped early; rerun to resume)")
+        ),
+    )
+
+
+@hookimpl
+def tactilekit_register_commands(app: typer.Typer) -> None:
+    app.command("train")(handle_errors(train))
