@@ -121,7 +121,7 @@ def run_app(app: typer.Typer, argv: list[str] | None, prog_name: str) -> int:
     except click_exc.ClickException as exc:
         print_error(exc.format_message())
         return exc.exit_code
-    except (click_exc.Abort, KeyboardInterrupt):
+    except (typer.Abort, KeyboardInterrupt):
         return EXIT_INTERRUPTED
     return rv if isinstance(rv, int) else EXIT_OK
 

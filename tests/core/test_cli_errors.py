@@ -55,3 +55,16 @@ def test_record_show_path_with_brackets(tmp_path, capsys):
         pass
     assert main(["record", "show", str(path)]) == 0
     assert "[b]x[/b].mcap" in capsys.readouterr().out
+
+
+def test_help_into_a_closed_pipe_is_no_traceback():
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        f"{sys.executable} -m tactilekit touch --help | head -1",
+        shell=True,
+        capture_output=True,
+        text=True,
+    )
+    assert "Traceback" not in res.stderr, res.stderr
