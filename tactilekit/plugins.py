@@ -443,15 +443,42 @@ def load_registry(
         # Call each implementation on its own so the register callback knows which
         # plugin is speaking (for clash messages) and one failure stays contained.
         for provider, function in registry.hookimpls(hook_name):
-            register = _register_callback(registry, kind, provider, blocked, matched)
+
+            def accept(
+                name: str, factory: Any, doc: str, aliases: tuple[str, ...], p=provider, k=kind
+            ) -> None:
+                item = registry.add(k, name, factory, doc, aliases, p, blocked)
+                if item is not None:
+                    matched.add(item)
+
+            def refuse(error: str, p: Provider = provider) -> None:
+                registry.add_broken(p, error)
+
             try:
-                function(register=register)
+                function(register=_register_callback(kind, accept, refuse))
             except Exception as exc:
                 registry.add_broken(provider, f"{hook_name}: {_describe(exc)}")
         for provider, obj, item in set_aside:
+            # Not used, but its names are kept so that asking for one says it is disabled.
             function = getattr(obj, hook_name, None)
-            if function is not None:
-                _read_names(registry, kind, provider, item, function)
+            if function is None:
+                continue
+
+            def aside(
+                name: str,
+                factory: Any,
+                doc: str,
+                aliases: tuple[str, ...],
+                p=provider,
+                i=item,
+                k=kind,
+            ) -> None:
+                registry._set_aside(PluginEntry(k, name, factory, doc, aliases, p), i)
+
+            try:
+                function(register=_register_callback(kind, aside, lambda error: None))
+            except Exception:  # a disabled plugin's failures are not reported
+                continue
     for item in sorted(blocked - matched):
         warnings.warn(
             f"tactilekit: {DISABLE_ENV} item {item!r} matches no plugin, distribution or name",
@@ -461,8 +488,14 @@ def load_registry(
 
 
 def _register_callback(
-    registry: Registry, kind: str, provider: Provider, blocked: set[str], matched: set[str]
+    kind: str,
+    accept: Callable[[str, Any, str, tuple[str, ...]], None],
+    refuse: Callable[[str], None],
 ) -> hookspecs.Register:
+    """A ``register`` for ``kind`` that reads either form and hands the registration to
+    ``accept(name, factory, description, aliases)``, or a PluginError's message to
+    ``refuse``."""
+
     def register(
         name: str | type,
         factory: Callable[..., Any] | None = None,
@@ -471,38 +504,11 @@ def _register_callback(
     ) -> None:
         try:
             reg_name, reg_factory, doc = _registration(kind, name, factory, description)
-            item = registry.add(kind, reg_name, reg_factory, doc, aliases, provider, blocked)
+            accept(reg_name, reg_factory, doc, tuple(aliases))
         except PluginError as exc:
-            registry.add_broken(provider, str(exc))
-            return
-        if item is not None:
-            matched.add(item)
+            refuse(str(exc))
 
     return register
-
-
-def _read_names(
-    registry: Registry, kind: str, provider: Provider, item: str, function: Callable[..., Any]
-) -> None:
-    """Keep the names a disabled plugin's hook registers, as disabled by ``item``."""
-
-    def register(
-        name: str | type,
-        factory: Callable[..., Any] | None = None,
-        description: str = "",
-        aliases: Iterable[str] = (),
-    ) -> None:
-        try:
-            reg_name, reg_factory, doc = _registration(kind, name, factory, description)
-        except PluginError:
-            return
-        entry = PluginEntry(kind, reg_name, reg_factory, doc, tuple(aliases), provider)
-        registry._set_aside(entry, item)
-
-    try:
-        function(register=register)
-    except Exception:  # a disabled plugin is not used: its failures are not reported
-        return
 
 
 def _describe(exc: BaseException) -> str:
