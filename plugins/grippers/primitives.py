@@ -38,25 +38,6 @@ def _identity() -> np.ndarray:
     return np.eye(4)
 
 
-def _tidy(values: np.ndarray | Sequence[float] | float) -> np.ndarray:
-    """Round to 9 significant digits (sub-micrometre), as URDF numbers are written.
-
-    Not only for short text: without ``URDF_USE_INERTIA_FROM_FILE`` pybullet takes a
-    link's inertia from its collision shapes, and a shape whose frame equals the inertial
-    frame exactly is treated differently from one 4e-18 m off (float noise of the
-    volume-weighted centre of mass): unrounded, the Inspire thumb_proximal link's
-    inertia came out 9 % larger than with the hand-written writer this replaced.
-    """
-    a = np.asarray(values, np.float64)
-    return np.vectorize(lambda v: float(f"{v:.9g}"), otypes=[np.float64])(a)
-
-
-def _tidy_pose(T: np.ndarray) -> np.ndarray:
-    T = np.array(T, np.float64)
-    T[:3, 3] = _tidy(T[:3, 3])
-    return T
-
-
 @dataclass(frozen=True)
 class Box:
     """A box of edge lengths ``size`` (m), centred on ``origin`` (a (4, 4) pose in its link)."""
@@ -75,7 +56,7 @@ class Box:
 
     def geometry(self) -> yourdfpy.Geometry:
         y = _urdf_lib()
-        return y.Geometry(box=y.Box(size=_tidy(self.size)))
+        return y.Geometry(box=y.Box(size=np.asarray(self.size, np.float64)))
 
 
 @dataclass(frozen=True)
@@ -97,9 +78,7 @@ class Cylinder:
 
     def geometry(self) -> yourdfpy.Geometry:
         y = _urdf_lib()
-        return y.Geometry(
-            cylinder=y.Cylinder(radius=float(_tidy(self.radius)), length=float(_tidy(self.length)))
-        )
+        return y.Geometry(cylinder=y.Cylinder(radius=float(self.radius), length=float(self.length)))
 
 
 @dataclass(frozen=True)
@@ -118,7 +97,7 @@ class Sphere:
 
     def geometry(self) -> yourdfpy.Geometry:
         y = _urdf_lib()
-        return y.Geometry(sphere=y.Sphere(radius=float(_tidy(self.radius))))
+        return y.Geometry(sphere=y.Sphere(radius=float(self.radius)))
 
 
 Shape = Box | Cylinder | Sphere
@@ -175,19 +154,18 @@ def link(
     return yourdfpy.Link(
         name=name,
         inertial=yourdfpy.Inertial(
-            origin=make_pose(t=_tidy(com)), mass=max(float(mass), 1e-6), inertia=_tidy(tensor)
+            origin=make_pose(t=com), mass=max(float(mass), 1e-6), inertia=tensor
         ),
         visuals=[
             yourdfpy.Visual(
-                origin=_tidy_pose(s.origin),
+                origin=s.origin,
                 geometry=s.geometry(),
                 material=yourdfpy.Material(name="", color=colour),
             )
             for s in shapes
         ],
         collisions=[
-            yourdfpy.Collision(name=None, origin=_tidy_pose(s.origin), geometry=s.geometry())
-            for s in shapes
+            yourdfpy.Collision(name=None, origin=s.origin, geometry=s.geometry()) for s in shapes
         ],
     )
 
@@ -213,7 +191,7 @@ def joint(
         type=kind,
         parent=parent,
         child=child,
-        origin=_tidy_pose(origin),
+        origin=np.asarray(origin, np.float64),
         axis=np.asarray(axis, np.float64) if movable else None,
         limit=yourdfpy.Limit(effort=effort, velocity=velocity, lower=lower, upper=upper)
         if movable
@@ -247,12 +225,50 @@ def build_urdf(
     return yourdfpy.URDF(robot=robot, build_scene_graph=True, load_meshes=False)
 
 
+#: Attributes holding numbers; :func:`urdf_text` writes them with 9 significant digits.
+_NUMERIC = {
+    "xyz",
+    "rpy",
+    "size",
+    "radius",
+    "length",
+    "value",
+    "lower",
+    "upper",
+    "effort",
+    "velocity",
+    "rgba",
+    "ixx",
+    "ixy",
+    "ixz",
+    "iyy",
+    "iyz",
+    "izz",
+}
+
+
+def _num(text: str) -> str:
+    return " ".join(f"{v:.9g}" if abs(v) > 1e-15 else "0" for v in map(float, text.split()))
+
+
 def urdf_text(model: yourdfpy.URDF) -> str:
-    """URDF XML of ``model``, one element per line."""
+    """URDF XML of ``model``, one element per line.
+
+    Numbers are written with 9 significant digits (sub-micrometre, sub-microradian),
+    not yourdfpy's 17. That is not only for short text: without
+    ``URDF_USE_INERTIA_FROM_FILE`` pybullet takes a link's inertia from its collision
+    shapes and treats a shape whose frame equals the inertial frame exactly differently
+    from one 4e-18 m off (float noise of the volume-weighted centre of mass); and the
+    built-in grippers' pybullet bodies stay bit-identical to those of the hand-written
+    writer this replaced, which a seeded episode can tell apart at 1e-9.
+    """
     from lxml import etree  # yourdfpy's own XML library
 
-    body = etree.tostring(model.write_xml(), pretty_print=True, encoding="unicode")
-    return '<?xml version="1.0"?>\n' + body
+    root = model.write_xml()
+    for element in root.iter():
+        for key in _NUMERIC.intersection(element.attrib):
+            element.set(key, _num(element.get(key)))
+    return '<?xml version="1.0"?>\n' + etree.tostring(root, pretty_print=True, encoding="unicode")
 
 
 def link_poses(model: yourdfpy.URDF, q: Mapping[str, float] | None = None) -> dict[str, np.ndarray]:

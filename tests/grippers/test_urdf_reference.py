@@ -23,6 +23,9 @@ from tactilekit_plugins.grippers.parallel_jaw import ParallelJaw
 
 REFERENCE = Path(__file__).parent / "data" / "urdf_reference.json"
 GRIPPERS = {"inspire": InspireHand, "parallel-jaw": ParallelJaw}
+#: m / rad. The body is meant to be the same, not close: a joint frame 2e-9 rad off
+#: (unrounded rpy) changed a seeded 4-touch episode's contacts.
+TOL = 1e-12
 
 
 def _settings(gripper) -> dict[str, dict[str, float]]:
@@ -90,17 +93,15 @@ def test_urdf_loads_into_the_recorded_body(name):
     for j, w in want["joints"].items():
         g = got["joints"][j]
         assert (g["type"], g["parent"], g["link"]) == (w["type"], w["parent"], w["link"]), j
-        for key in ("limits", "axis", "parent_pos"):
-            np.testing.assert_allclose(g[key], w[key], atol=1e-9, err_msg=f"{j} {key}")
-        # a quaternion and its negative are one rotation
-        assert abs(np.dot(g["parent_orn"], w["parent_orn"])) == pytest.approx(1.0, abs=1e-9), j
+        for key in ("limits", "axis", "parent_pos", "parent_orn"):
+            np.testing.assert_allclose(g[key], w[key], rtol=0, atol=TOL, err_msg=f"{j} {key}")
     for i, w in want["links"].items():
         g = got["links"][i]
-        np.testing.assert_allclose(g["mass"], w["mass"], rtol=1e-7, err_msg=f"link {i} mass")
-        np.testing.assert_allclose(g["inertia"], w["inertia"], rtol=1e-6, atol=1e-12)
-        np.testing.assert_allclose(g["com"], w["com"], atol=1e-9, err_msg=f"link {i} com")
+        np.testing.assert_allclose(g["mass"], w["mass"], rtol=1e-12, err_msg=f"link {i} mass")
+        np.testing.assert_allclose(g["inertia"], w["inertia"], rtol=1e-12, err_msg=f"link {i}")
+        np.testing.assert_allclose(g["com"], w["com"], rtol=0, atol=TOL, err_msg=f"link {i} com")
     for setting, boxes in want["aabbs"].items():
-        np.testing.assert_allclose(got["aabbs"][setting], boxes, atol=1e-7, err_msg=setting)
+        np.testing.assert_allclose(got["aabbs"][setting], boxes, rtol=0, atol=TOL, err_msg=setting)
 
 
 if __name__ == "__main__":
