@@ -9,10 +9,13 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .. import defaults
 from ..hookspecs import hookimpl
 from .common import UI, Debug, Json, Quiet, Seed, rng_from_seed
 
-CompleterOpt = typer.Option("spvd", "--completer", "-c", help="Completer plugin name.")
+CompleterOpt = typer.Option(
+    defaults.DEFAULT_COMPLETER, "--completer", "-c", help="Completer plugin name."
+)
 
 
 def complete(
@@ -59,7 +62,10 @@ def complete(
 def eval_completion(
     dataset: Path = typer.Argument(..., help="Dataset directory from `tactilekit generate`."),
     completer: list[str] = typer.Option(
-        ["spvd"], "--completer", "-c", help="Completer(s) to compare; repeat the option."
+        [defaults.DEFAULT_COMPLETER],
+        "--completer",
+        "-c",
+        help="Completer(s) to compare; repeat the option.",
     ),
     split: str = typer.Option("test", "--split", help="Dataset split."),
     limit: int = typer.Option(None, "--limit", help="Evaluate at most N samples."),
