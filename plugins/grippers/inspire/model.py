@@ -336,11 +336,9 @@ def _phalanx(
 def _thumb_frame() -> np.ndarray:
     """(3, 3) orientation of the open thumb's frame in the hand frame: z along the
     thumb, x out of its pad, flexion about +y."""
-    z = np.array([0.0, np.sin(THUMB_SPREAD), np.cos(THUMB_SPREAD)])
-    x0 = np.array([1.0, 0.0, 0.0])
-    y0 = np.cross(z, x0)
-    x = np.cos(THUMB_PAD_TWIST) * x0 + np.sin(THUMB_PAD_TWIST) * y0
-    return np.column_stack([x, np.cross(z, x), z])
+    # The thumb axis leans THUMB_SPREAD from the hand axis towards +y (a turn about
+    # the hand's x), then the pad twists about the thumb's own z.
+    return axis_angle("x", -THUMB_SPREAD) @ axis_angle("z", THUMB_PAD_TWIST)
 
 
 @dataclass
