@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .errors import InputError
+from .errors import ExecutionError, InputError
 from .types import Belief, Interaction, TactileCloud, TactileFrame, Trajectory
 
 
@@ -152,8 +152,91 @@ class Gripper(ABC):
         """Every taxel: link, position and normal in that link, array index."""
 
 
+class Arm(ABC):
+    """The arm a :class:`Robot`'s gripper is mounted on, as the explorer plans with it.
+
+    Joint vectors are (j,) float64 in :attr:`joint_names` order, rad; batches are
+    (k, j). Palm poses are the gripper's palm frame (:meth:`Gripper.palm_frame`) in the
+    world, (4, 4) float64, batches (k, 4, 4). The explorer and the planners use only
+    this, so a real arm's driver implements it with its own kinematics and collision
+    model (see "Robot contract" in docs/simulator.md).
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+    lower, upper : (j,) float64
+        Joint limits, rad.
+    """
+
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @abstractmethod
+    def joint_positions(self) -> np.ndarray:
+        """(j,) float64: the arm's current joints, rad."""
+
+    @abstractmethod
+    def ik(
+        self, palm_poses: np.ndarray, seed: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Joints that put the palm at each of ``palm_poses : (k, 4, 4)``.
+
+        With ``seed`` ((j,) or (k, j)) the answer nearest the seed (the same branch,
+        small joint moves) where one exists.
+
+        Returns
+        -------
+        q : (k, j) float64
+            Within the joint limits (best effort where not ok).
+        ok : (k,) bool
+            ``q`` reaches its pose (within about 1 mm and 0.01 rad).
+        """
+
+    @abstractmethod
+    def ik_branches(self, palm_pose: np.ndarray) -> np.ndarray:
+        """Every distinct joint solution (m, j) float64 for one palm pose (4, 4); (0, j)
+        when it is out of reach."""
+
+    @abstractmethod
+    def is_valid(self, q: np.ndarray, hand_object: bool = True) -> np.ndarray:
+        """(k,) bool: each of ``q : (k, j)`` within the limits and collision-free.
+
+        Collisions are the arm and the gripper with the table and the object's support,
+        the arm with itself and the object, and, with ``hand_object``, the gripper with
+        the object (False: the gripper may touch the object, as it does when a touch
+        starts). The arm is left where it was.
+        """
+
+    def valid_ik(self, palm_pose: np.ndarray) -> np.ndarray:
+        """Collision-free joints (j,) for the palm at ``palm_pose : (4, 4)``, nearest the
+        current ones.
+
+        Raises
+        ------
+        ExecutionError
+            The pose is out of reach, or reachable only in collision.
+        """
+        T = np.asarray(palm_pose, np.float64)
+        now = self.joint_positions()
+        q, ok = self.ik(T[None], seed=now)
+        if ok[0] and self.is_valid(q)[0]:
+            return q[0]
+        # The seeded branch collides (with the table, the object or itself): look at
+        # every branch and take the valid one nearest the current joints.
+        cand = self.ik_branches(T)
+        where = np.round(T[:3, 3], 3).tolist()
+        if not len(cand) and not ok[0]:
+            raise ExecutionError(f"palm pose at {where} m is out of the arm's reach")
+        valid = cand[self.is_valid(cand)] if len(cand) else cand
+        if not len(valid):
+            raise ExecutionError(f"palm pose at {where} m is reachable only in collision")
+        return valid[int(np.argmin(np.abs(valid - now).max(axis=1)))]
+
+
 class Robot(ABC):
-    """What a contact mode drives: an arm with a tactile gripper, simulated or real.
+    """What a contact mode and the explorer drive: a tactile gripper, on an arm or
+    floating, simulated or real.
 
     Every motion records tactile readings and the executed joint trajectory; a contact
     mode reads them back with :meth:`take_readings` and :meth:`take_trajectory`.
@@ -162,10 +245,18 @@ class Robot(ABC):
     ``status`` says how the last motion ended: ``"ok"``, ``"contact"``,
     ``"no-contact"``, ``"table"``, ``"lost-contact"``, ``"unreachable"`` or
     ``"collision"``; contact modes copy it into the interaction's info.
+
+    The explorer also needs :attr:`arm` (what it plans with; None for a floating hand),
+    :meth:`reset_palm_pose` (the start pose of an episode) and :meth:`close`. They are
+    not abstract, so a contact-mode-only robot (a test double) needs none of them.
+    docs/simulator.md ("Robot contract") says what a real driver must do for each.
     """
 
     gripper: Gripper
     status: str = "ok"
+    #: The arm the gripper is mounted on; None for a floating hand (a simulation
+    #: shortcut: the palm is put wherever asked, nothing is planned).
+    arm: Arm | None = None
 
     @abstractmethod
     def palm_pose(self) -> np.ndarray:
@@ -225,6 +316,25 @@ class Robot(ABC):
     @abstractmethod
     def take_trajectory(self) -> Trajectory:
         """The joint trajectory executed since the last call, then forget it."""
+
+    def reset_palm_pose(self, pose: np.ndarray) -> None:
+        """Put the palm at ``pose : (4, 4)`` before a touch, unrecorded.
+
+        The simulator sets it at once (IK with an arm); a real driver moves there safely
+        (plan and execute) and raises :class:`~tactilekit.errors.ExecutionError` when it
+        cannot.
+        """
+        raise NotImplementedError(f"{type(self).__name__} cannot be put at a palm pose")
+
+    def close(self) -> None:
+        """Release the robot (a simulator's world, a driver's connections); idempotent."""
+        return None  # nothing held by default
+
+    def __enter__(self) -> Robot:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 class ContactMode(ABC):

@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import functools
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pytorch_kinematics as pk
 import torch
 
 from .errors import InputError
+from .transforms import rotation_log
 
 #: The arm's revolute joints, in chain order.
 UR5E_JOINTS: tuple[str, ...] = (
@@ -85,41 +86,75 @@ def _as_poses(T: np.ndarray) -> np.ndarray:
     return a
 
 
-def rotation_log(R: np.ndarray) -> np.ndarray:
-    """Axis-angle vectors of rotation matrices.
+def damped_least_squares(
+    q: np.ndarray,
+    targets: np.ndarray,
+    jacobian: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    lower: np.ndarray,
+    upper: np.ndarray,
+    iterations: int = 3,
+    damping: float = 1e-3,
+    max_step: float | None = None,
+    pos_tol: float | None = None,
+    rot_tol: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Damped least-squares steps from ``q`` toward tool0 ``targets``: the one local IK.
+
+    Each iteration takes ``dq = J^T (J J^T + damping^2 I)^-1 e`` for the pose error
+    ``e = (position error; rotation vector of R_target R^T)``, scaled down so no joint
+    moves more than ``max_step``, and clipped to the limits. With tolerances, a row
+    stops once its error is within them at the start of an iteration.
 
     Parameters
     ----------
-    R : (k, 3, 3) float64
+    q : (k, 6) float64
+        Start joints, rad.
+    targets : (k, 4, 4) float64
+        tool0 poses in the world.
+    jacobian : callable
+        ``jacobian(q (k, 6)) -> (J (k, 6, 6), T (k, 4, 4))``: the geometric Jacobian of
+        tool0 (rows v; w) and its pose. :meth:`ArmKinematics.jacobian` (pytorch-
+        kinematics, batched) or the simulator's pybullet body (one row, faster).
+    lower, upper : (6,) float64
+        Joint limits, rad.
+    max_step : float, optional
+        Largest joint change per iteration (max-norm), rad; unlimited when omitted.
+    pos_tol, rot_tol : float, optional
+        Convergence tolerances, m and rad; without them every iteration runs.
 
     Returns
     -------
-    w : (k, 3) float64
-        Rotation vector (unit axis times angle in [0, pi]), rad.
+    q : (k, 6) float64
+    converged : (k,) bool
+        Within both tolerances at the start of some iteration (all False without them).
     """
-    R = np.asarray(R, np.float64)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    v = np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-        axis=-1,
-    )
-    s = np.sin(angle)
-    out = np.empty_like(v)
-    small = s > 1e-6
-    out[small] = v[small] * (angle[small] / (2.0 * s[small]))[:, None]
-    # near 0: R ~ I + [w]x, so w ~ v / 2
-    near0 = ~small & (cos > 0)
-    out[near0] = v[near0] / 2.0
-    # near pi: axis from the diagonal of (R + I) / 2 = a a^T
-    near_pi = ~small & ~near0
-    if near_pi.any():
-        for i in np.flatnonzero(near_pi):
-            B = (R[i] + np.eye(3)) / 2.0
-            j = int(np.argmax(np.diag(B)))
-            a = B[:, j] / np.sqrt(max(B[j, j], 1e-12))
-            out[i] = a * angle[i]
-    return out
+    q = _as_q(q).copy()
+    T = _as_poses(targets)
+    converged = np.zeros(len(q), bool)
+    check = pos_tol is not None and rot_tol is not None
+    for _ in range(iterations):
+        J, cur = jacobian(q)
+        e = np.concatenate(
+            [
+                T[:, :3, 3] - cur[:, :3, 3],
+                rotation_log(T[:, :3, :3] @ np.transpose(cur[:, :3, :3], (0, 2, 1))),
+            ],
+            axis=1,
+        )
+        if check:
+            converged |= (np.linalg.norm(e[:, :3], axis=1) < pos_tol) & (
+                np.linalg.norm(e[:, 3:], axis=1) < rot_tol
+            )
+            if converged.all():
+                break
+        JJt = J @ np.transpose(J, (0, 2, 1)) + damping**2 * np.eye(6)
+        dq = np.einsum("kji,kj->ki", J, np.linalg.solve(JJt, e[..., None])[..., 0])
+        if max_step is not None:
+            big = np.abs(dq).max(axis=1, keepdims=True)
+            dq *= np.minimum(1.0, max_step / np.maximum(big, 1e-12))
+        dq[converged] = 0.0
+        q = np.clip(q + dq, lower, upper)
+    return q, converged
 
 
 def pose_error(current: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -367,7 +402,8 @@ class ArmKinematics:
         damping: float = 1e-3,
         max_step: float | None = None,
     ) -> np.ndarray:
-        """A few float64 damped least-squares steps toward ``targets``, kept within limits.
+        """A few float64 damped least-squares steps toward ``targets``, kept within limits
+        (:func:`damped_least_squares` with this arm's batched Jacobian).
 
         Parameters
         ----------
@@ -381,25 +417,12 @@ class ArmKinematics:
         -------
         q : (k, 6) float64
         """
-        q = _as_q(q).copy()
         T = _as_poses(targets)
         if frame == "palm":
             T = T @ self.palm_to_tool
-        for _ in range(iterations):
-            J, cur = self.jacobian(q)
-            e = np.concatenate(
-                [
-                    T[:, :3, 3] - cur[:, :3, 3],
-                    rotation_log(T[:, :3, :3] @ np.transpose(cur[:, :3, :3], (0, 2, 1))),
-                ],
-                axis=1,
-            )
-            JJt = J @ np.transpose(J, (0, 2, 1)) + damping**2 * np.eye(6)
-            dq = np.einsum("kji,kj->ki", J, np.linalg.solve(JJt, e[..., None])[..., 0])
-            if max_step is not None:
-                big = np.abs(dq).max(axis=1, keepdims=True)
-                dq *= np.minimum(1.0, max_step / np.maximum(big, 1e-12))
-            q = np.clip(q + dq, self.lower, self.upper)
+        q, _ = damped_least_squares(
+            q, T, self.jacobian, self.lower, self.upper, iterations, damping, max_step
+        )
         return q
 
     def _toward(self, q: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -53,7 +53,7 @@ def touch(
         robot.reset_palm_pose(start_pose)
         inter = mode.run(robot, index, rng)
     finally:
-        robot.world.close()
+        robot.close()
     vol = contact_volume(inter.frame.points) if len(inter.frame) else 0.0
     return TouchResult(inter, vol, time.perf_counter() - t0)
 

@@ -84,7 +84,7 @@ def _mesh_record(
     )
     robot = make_robot(shape, gripper, arm=False, pedestal=0.0, table=False)
     try:
-        where = robot.world.shape
+        where = robot.shape
         cloud = TactileCloud()
         t_offset = 0.0
         for i in range(cfg.interactions):
@@ -100,7 +100,7 @@ def _mesh_record(
         gt, gt_n = where.sample_surface(cfg.gt_points, rng)
         lo, hi = where.bounds
     finally:
-        robot.world.close()
+        robot.close()
     return MeshRecord(
         cloud=cloud,
         gt_points=gt,

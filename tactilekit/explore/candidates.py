@@ -4,9 +4,9 @@
    measured contact.
 2. Points farther than a threshold (5 mm) are under-explored; k of them (500) are
    importance-sampled with probability proportional to their information gain.
-3. Each becomes a palm pose: the palm normal (palm z) points into the surface along the
-   predicted normal, the palm sits a standoff away, and its yaw about the normal is
-   uniform at random.
+3. Each becomes a palm pose (:func:`tactilekit.transforms.facing_frame`): the palm
+   normal (palm z) points into the surface along the predicted normal, the palm sits a
+   standoff away, and its yaw about the normal is uniform at random.
 4. Information gain of a candidate: IG = d_min^2 / (2 sigma^2), the self-information of
    a Gaussian "already measured" probability (eq. 6-7). With ``footprint`` > 0 it is
    summed over the predicted points the palm would cover (beyond the paper).
@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from ..completion import estimate_normals
 from ..errors import InputError
+from ..transforms import facing_frame
 from ..types import Belief
 
 
@@ -79,32 +80,6 @@ def information_gain(d_min: np.ndarray, sigma: float) -> np.ndarray:
     return np.asarray(d_min) ** 2 / (2.0 * sigma**2)
 
 
-def palm_poses(targets: np.ndarray, normals: np.ndarray, yaw: np.ndarray, standoff: float):
-    """Palm frames (k, 4, 4) facing ``targets`` along ``-normals`` from ``standoff`` away.
-
-    Parameters
-    ----------
-    targets : (k, 3) float64
-    normals : (k, 3) float64
-        Outward surface normals at the targets (unit).
-    yaw : (k,) float64
-        Rotation of the palm about its normal, rad.
-    """
-    z = -normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    # Any vector not parallel to z gives a reference x; yaw then turns it about z.
-    ref = np.where(np.abs(z[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
-    x0 = np.cross(ref, z)
-    x0 /= np.linalg.norm(x0, axis=1, keepdims=True)
-    y0 = np.cross(z, x0)
-    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-    x = c * x0 + s * y0
-    y = np.cross(z, x)
-    T = np.tile(np.eye(4), (len(targets), 1, 1))
-    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, y, z
-    T[:, :3, 3] = targets - standoff * z
-    return T
-
-
 def sample_candidates(
     belief: Belief,
     measured: np.ndarray,
@@ -136,6 +111,9 @@ def sample_candidates(
         return Candidates(np.zeros((0, 4, 4)), empty, np.zeros(0), np.zeros(0))
     p = ig_point[far] / ig_point[far].sum()
     pick = rng.choice(far, size=cfg.k, replace=True, p=p)
-    yaw = rng.uniform(-np.pi, np.pi, size=len(pick))
-    poses = palm_poses(pred[pick], normals[pick], yaw, cfg.standoff)
+    # Yaw is uniform on the circle. The quarter turn keeps each seed's candidates what
+    # they were when this module measured yaw from (reference axis x palm normal), a
+    # quarter turn from facing_frame's reference, so recorded episodes replay.
+    yaw = rng.uniform(-np.pi, np.pi, size=len(pick)) - np.pi / 2
+    poses = facing_frame(pred[pick], normals[pick], yaw, cfg.standoff)
     return Candidates(poses, pred[pick], ig_point[pick], d_min[pick])

@@ -33,7 +33,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import ExecutionError, InputError
-from ..interfaces import Completer, ContactMode, Planner, PlanningProblem
+from ..interfaces import Completer, ContactMode, Planner, PlanningProblem, Robot
 from ..types import Belief, TactileCloud, Trajectory
 from .candidates import CandidateConfig, Candidates, information_gain, sample_candidates
 from .convergence import Convergence
@@ -137,11 +137,18 @@ def _spread_gain(belief: Belief, cand: Candidates, sigma: float) -> np.ndarray:
 
 
 class Explorer:
-    """Runs the loop on a :class:`~tactilekit.sim.SimRobot` (or any Robot with an arm)."""
+    """Runs the loop on a :class:`~tactilekit.interfaces.Robot`.
+
+    It uses the robot only through the contract (``tactilekit.interfaces``): the touch
+    primitives the modes drive, :meth:`~Robot.reset_palm_pose`, :meth:`~Robot.execute`
+    and, with an arm, :attr:`Robot.arm` (joint names, limits, joints now, batched IK,
+    batched validity). A robot whose ``arm`` is None is a floating hand: candidates are
+    taken by gain alone and the palm is put at them directly.
+    """
 
     def __init__(
         self,
-        robot: Any,
+        robot: Robot,
         completer: Completer,
         planner: Planner,
         modes: dict[str, ContactMode],
@@ -180,8 +187,8 @@ class Explorer:
         times["candidates"] = time.perf_counter() - t
         if not len(cand):
             return Decision(None, None, 0.0, 0.0, 0.0, 0, 0, 0, times, "covered"), cand
-        world = self.robot.world
-        if world.arm is None:
+        arm = self.robot.arm
+        if arm is None:
             best = int(np.argmax(cand.ig))
             d = Decision(
                 cand.poses[best],
@@ -197,13 +204,13 @@ class Explorer:
             return d, cand
 
         t = time.perf_counter()
-        q0 = world.arm_q.copy()
-        q, ok = world.kin.ik(cand.poses, seed=q0)
+        q0 = arm.joint_positions()
+        q, ok = arm.ik(cand.poses, seed=q0)
         times["ik"] = time.perf_counter() - t
         t = time.perf_counter()
         idx = np.flatnonzero(ok)
         if len(idx):
-            idx = idx[self.robot.is_valid(q[idx])]
+            idx = idx[arm.is_valid(q[idx])]
         if len(idx):
             idx = idx[self._approach_clear(cand.poses[idx], q[idx])]
         times["validity"] = time.perf_counter() - t
@@ -261,15 +268,15 @@ class Explorer:
         ), cand
 
     def _problem(self, start: np.ndarray, goal: np.ndarray, seed: int) -> PlanningProblem:
-        """An arm query from ``start`` to ``goal`` in this episode's world."""
-        world = self.robot.world
+        """An arm query from ``start`` to ``goal`` for the robot's arm."""
+        arm = self.robot.arm
         return PlanningProblem(
-            joint_names=world.arm.joint_names,
-            lower=world.kin.lower,
-            upper=world.kin.upper,
+            joint_names=arm.joint_names,
+            lower=arm.lower,
+            upper=arm.upper,
             start=start,
             goal=goal,
-            is_valid=self.robot.is_valid,
+            is_valid=arm.is_valid,
             time_limit=self.cfg.planner_time,
             seed=seed,
         )
@@ -287,13 +294,13 @@ class Explorer:
 
         ``poses`` (k, 4, 4), ``q_start`` (k, 6): one batched IK and validity check.
         """
-        world = self.robot.world
+        arm = self.robot.arm
         end = poses.copy()
         end[:, :3, 3] += self.cfg.candidates.standoff * poses[:, :3, 2]
-        q_end, ok = world.kin.ik(end, seed=q_start)
+        q_end, ok = arm.ik(end, seed=q_start)
         clear = np.zeros(len(poses), bool)
         if ok.any():
-            clear[ok] = world.is_valid(q_end[ok], hand_object=False)
+            clear[ok] = arm.is_valid(q_end[ok], hand_object=False)
         return clear
 
     # -- the loop ---------------------------------------------------------------------
@@ -316,13 +323,13 @@ class Explorer:
         """Back off along the palm normal so planning starts out of contact; again (up to
         ``tries`` times) while the arm is still in collision, else every plan would fail
         on its start state."""
-        world = self.robot.world
+        arm = self.robot.arm
         for _ in range(tries):
             n = self.robot.palm_pose()[:3, 2]
             self.robot.move_keeping_contact(-self.cfg.retreat * n, keep_palm_contact=False)
             self.robot.take_readings()
             self.clock += self.robot.take_trajectory().duration
-            if world.arm is None or world.is_valid(world.arm_q[None])[0]:
+            if arm is None or arm.is_valid(arm.joint_positions()[None])[0]:
                 return
         self._escape()
 
@@ -336,16 +343,16 @@ class Explorer:
         """
         from ..planning import time_parametrize
 
-        world = self.robot.world
-        q0 = world.arm_q.copy()
+        arm = self.robot.arm
+        q0 = arm.joint_positions()
         rng = np.random.default_rng(int(self.rng.integers(2**63)))
         for r in radii:
-            q = np.clip(q0 + rng.uniform(-r, r, (64, len(q0))), world.kin.lower, world.kin.upper)
-            ok = world.is_valid(q)
+            q = np.clip(q0 + rng.uniform(-r, r, (64, len(q0))), arm.lower, arm.upper)
+            ok = arm.is_valid(q)
             if ok.any():
                 free = q[ok]
                 goal = free[int(np.argmin(np.abs(free - q0).max(axis=1)))]
-                self._execute(time_parametrize(world.arm.joint_names, np.stack([q0, goal])))
+                self._execute(time_parametrize(arm.joint_names, np.stack([q0, goal])))
                 return True
         return False
 
@@ -354,16 +361,16 @@ class Explorer:
 
         Returns False when the pose has no valid IK solution or no plan reaches it.
         """
-        world = self.robot.world
-        if world.arm is None:
+        arm = self.robot.arm
+        if arm is None:
             self.robot.reset_palm_pose(pose)
             return True
         try:
-            goal = self.robot.valid_ik(pose)
+            goal = arm.valid_ik(pose)
         except ExecutionError:
             return False
         res = self.planner.plan(
-            self._problem(world.arm_q.copy(), goal, int(self.rng.integers(2**31)))
+            self._problem(arm.joint_positions(), goal, int(self.rng.integers(2**31)))
         )
         if not res.ok:
             return False
@@ -443,7 +450,7 @@ class Explorer:
                 rows.append(row)
                 self._emit(row, pose, frame, None, cloud, None)
                 stop = "no-contact" if not len(cloud) else "too-few-contacts"
-                if self.robot.world.arm is not None:
+                if self.robot.arm is not None:
                     self._retreat()
                 while fallbacks and not self._go_to(fallbacks[0]):
                     fallbacks.pop(0)
@@ -474,7 +481,7 @@ class Explorer:
                 rows.append(row)
                 self._emit(row, pose, frame, belief, cloud, None)
                 break
-            if self.robot.world.arm is not None:
+            if self.robot.arm is not None:
                 self._retreat()
             decision, cand = self.decide(belief, cloud)
             row["decision_s"] = sum(decision.times.values())

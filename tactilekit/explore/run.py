@@ -68,7 +68,7 @@ def run_episode(
     robot = make_robot(shape, gripper, arm=config.arm)
     recorder = None
     try:
-        placed = robot.world.shape
+        placed = robot.shape  # the simulator's ground truth
         gt = placed.sample_surface(config.n_points, np.random.default_rng(10_000 + spec.seed))[0]
         if out is not None:
             from ..record import Recorder
@@ -88,7 +88,7 @@ def run_episode(
     finally:
         if recorder is not None:
             recorder.close()
-        robot.world.close()
+        robot.close()
     summary = {
         "schema_version": SUMMARY_SCHEMA_VERSION,
         "spec": dict(spec.__dict__),

@@ -1,4 +1,4 @@
-"""The UR5e as a pybullet body: joint state, tool0 pose, Jacobian, damped least squares.
+"""The UR5e as a pybullet body: joint state, tool0 pose, Jacobian, collision links.
 
 The arm is loaded from the airo-models URDF with a fixed base at the world origin (its
 ``base_link`` is the world frame). pybullet numbers its links after the URDF joints:
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics import UR5E_JOINTS, UR5E_LOWER, UR5E_UPPER, rotation_log, ur5e_urdf_path
-from ._math import pose_matrix
+from ..kinematics import UR5E_JOINTS, UR5E_LOWER, UR5E_UPPER, ur5e_urdf_path
+from ..transforms import pose_from_quat
 from ._pb import p, quiet_stdout
 
 #: Links with collision geometry, pybullet indices (flange and tool0 have none).
@@ -69,7 +69,7 @@ class ArmBody:
         s = p.getLinkState(
             self.id, self.tool0, computeForwardKinematics=1, physicsClientId=self.client
         )
-        return pose_matrix(np.array(s[4]), np.array(s[5]))
+        return pose_from_quat(np.array(s[4]), np.array(s[5]))
 
     def jacobian(self) -> np.ndarray:
         """(6, 6) float64 geometric Jacobian of tool0 at the current joints, rows (v; w)."""
@@ -84,54 +84,14 @@ class ArmBody:
         )
         return np.vstack([np.asarray(lin), np.asarray(ang)])
 
+    def jacobian_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobian (1, 6, 6) and tool0 pose (1, 4, 4) at joints ``q : (1, 6)``, leaving the
+        arm there: the one-row source of :func:`tactilekit.kinematics.damped_least_squares`
+        (pybullet's is about 15x faster than pytorch-kinematics' for a single row)."""
+        self.set_q(q[0])
+        return self.jacobian()[None], self.tool0_pose()[None]
+
     def within_limits(self, q: np.ndarray) -> bool:
+        """Whether the joints ``q : (6,)`` are inside the limits (1e-9 rad slack)."""
         q = np.asarray(q)
         return bool(np.all(q >= self.lower - 1e-9) and np.all(q <= self.upper + 1e-9))
-
-    def solve_dls(
-        self,
-        target: np.ndarray,
-        max_iterations: int = 30,
-        damping: float = 1e-3,
-        pos_tol: float = 1e-5,
-        rot_tol: float = 1e-4,
-        max_joint_step: float = 0.25,
-    ) -> tuple[np.ndarray, bool]:
-        """Damped least squares from the current joints to a tool0 target.
-
-        Seeded from the current configuration, so small Cartesian steps take one or two
-        iterations and the joints move continuously. Leaves the arm at the start
-        configuration (the caller decides whether to commit the answer).
-
-        Parameters
-        ----------
-        target : (4, 4) float64
-            tool0 pose in the world.
-
-        Returns
-        -------
-        q : (6,) float64
-            The joints reached, rad.
-        ok : bool
-            Converged within ``pos_tol`` (m) and ``rot_tol`` (rad) inside the limits.
-        """
-        q0 = self.q.copy()
-        q = q0.copy()
-        ok = False
-        for _ in range(max_iterations):
-            T = self.tool0_pose()
-            e = np.concatenate(
-                [target[:3, 3] - T[:3, 3], rotation_log((target[:3, :3] @ T[:3, :3].T)[None])[0]]
-            )
-            if np.linalg.norm(e[:3]) < pos_tol and np.linalg.norm(e[3:]) < rot_tol:
-                ok = True
-                break
-            J = self.jacobian()
-            dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
-            big = np.abs(dq).max()
-            if big > max_joint_step:  # keep each iteration in the linear regime
-                dq *= max_joint_step / big
-            q = np.clip(q + dq, self.lower, self.upper)
-            self.set_q(q)
-        self.set_q(q0)
-        return q, ok and self.within_limits(q)

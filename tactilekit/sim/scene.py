@@ -14,6 +14,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..interfaces import Gripper
+from ..transforms import facing_frame
+from .objects import place
 from .robot import SimRobot
 from .world import DEFAULT_OBJECT_XY, World
 
@@ -37,15 +39,17 @@ def make_robot(
 
 def placed(shape: Any, pedestal: float = DEFAULT_PEDESTAL) -> Any:
     """``shape`` where :func:`make_robot` puts it (world frame), without building a world."""
-    return World._place(shape, DEFAULT_OBJECT_XY, None, pedestal)
+    return place(shape, DEFAULT_OBJECT_XY, None, pedestal)
 
 
 def bounding_radius(shape: Any) -> float:
+    """Radius (m) of the sphere around the shape's bounding box."""
     lo, hi = np.asarray(shape.bounds)
     return float(np.linalg.norm(hi - lo) / 2.0)
 
 
 def centre(shape: Any) -> np.ndarray:
+    """(3,) float64: the centre of the shape's bounding box, m."""
     lo, hi = np.asarray(shape.bounds)
     return (lo + hi) / 2.0
 
@@ -62,24 +66,15 @@ def facing_pose(
     standoff : float
         Gap between the palm and the object's bounding sphere, m.
     yaw : float
-        Rotation about the palm normal, rad; 0 points the fingers (palm x) as close to
-        world +z as the direction allows, or to world +x when approaching from above.
+        Rotation about the palm normal, rad, in the one convention of
+        :func:`tactilekit.transforms.facing_frame`: 0 points the fingers (palm x) as
+        close to world +z as the direction allows, or to world +x when approaching from
+        near above.
     """
     d = np.asarray(direction, np.float64)
-    norm = np.linalg.norm(d)
-    if norm < 1e-12:
-        raise InputError("an approach direction must be non-zero")
-    d = d / norm
-    z = -d
-    ref = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x0 = ref - (ref @ z) * z
-    x0 /= np.linalg.norm(x0)
-    y0 = np.cross(z, x0)
-    x = np.cos(yaw) * x0 + np.sin(yaw) * y0
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2] = x, np.cross(z, x), z
-    T[:3, 3] = centre(shape) + (bounding_radius(shape) + standoff) * d
-    return T
+    if d.shape != (3,) or np.linalg.norm(d) < 1e-12:
+        raise InputError("an approach direction must be a non-zero 3-vector")
+    return facing_frame(centre(shape), d, yaw, bounding_radius(shape) + standoff)
 
 
 def random_direction(rng: np.random.Generator, min_elevation: float = np.deg2rad(10.0)):

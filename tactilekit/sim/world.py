@@ -1,4 +1,4 @@
-"""A pybullet DIRECT world: table, object, tactile hand, optionally on a UR5e.
+"""The scene: a pybullet DIRECT world with table, object, tactile hand, optionally a UR5e.
 
 Layout (see ``docs/simulator.md``): the world frame is the robot base frame, z up. A
 table whose top surface is the plane z = 0 spans the robot's workspace; the object rests
@@ -10,15 +10,13 @@ URDF, so any gripper plugin works unchanged and floating and arm modes share all
 in floating mode its root link is put directly where asked.
 
 Nothing is ever simulated dynamically: poses are set kinematically and pybullet answers
-distance queries. Every call names this world's own client id, so several worlds can
-coexist in one process. The GUI is never used.
+distance queries (:mod:`.collision`). Every call names this world's own client id, so
+several worlds can coexist in one process. The GUI is never used. The object's body
+comes from :mod:`.objects`, the arm's from :mod:`.arm`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import logging
-import os
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -28,10 +26,9 @@ import numpy as np
 
 from ..errors import ExecutionError, InputError
 from ..interfaces import Gripper
-from ._math import matrix_to_quat, pose_matrix
+from ..transforms import matrix_to_quat, pose_from_quat
 from ._pb import p, quiet_stdout
-
-log = logging.getLogger(__name__)
+from .objects import object_body, place
 
 #: Default object position on the table (x, y), m: in front of the robot, well in reach.
 DEFAULT_OBJECT_XY = (0.5, 0.0)
@@ -41,125 +38,49 @@ DEFAULT_TABLE_CENTRE = (0.4, 0.0)
 TABLE_THICKNESS = 0.05
 #: Radius of the post an object can stand on (``pedestal``), m.
 POST_RADIUS = 0.008
+#: pybullet flags of every gripper URDF load: exact (implicit) cylinders.
+GRIPPER_URDF_FLAGS = 0
 
 
-def _bounds(shape: Any) -> np.ndarray:
-    b = shape.bounds() if callable(shape.bounds) else shape.bounds
-    b = np.asarray(b, np.float64)
-    if b.shape != (2, 3):
-        raise InputError(f"shape bounds must be (2, 3) [min; max], got {b.shape}")
-    return b
+def load_gripper(gripper: Gripper, client: int, directory: str | Path) -> int:
+    """Load ``gripper.urdf()`` as a fixed-base pybullet body; the one gripper loader.
 
+    The simulator and the gripper tests both load through here, so the tests check the
+    geometry the simulator touches with. Every link's collision margin is 0: Bullet
+    pads convex shapes with a margin that would make a link touch early.
 
-def _pose(shape: Any) -> np.ndarray:
-    T = getattr(shape, "pose", None)
-    T = T() if callable(T) else T
-    return np.eye(4) if T is None else np.asarray(T, np.float64)
-
-
-def _geometry_pose(shape: Any) -> np.ndarray:
-    """Pose of the shape's principal axes in the world (``geometry_pose`` when the shape
-    has an internal tilt, else ``pose``): primitives are aligned with these axes."""
-    T = getattr(shape, "geometry_pose", None)
-    T = T() if callable(T) else T
-    return _pose(shape) if T is None else np.asarray(T, np.float64)
-
-
-def _first_attr(obj: Any, names: tuple[str, ...]) -> Any:
-    for n in names:
-        v = getattr(obj, n, None)
-        if v is not None and not callable(v):
-            return v
-    return None
-
-
-def primitive_of(shape: Any) -> tuple[str, dict[str, Any]] | None:
-    """The exact pybullet primitive for a shape, if it is a sphere, box or cylinder.
-
-    Recognised by class name and parameters (``radius``; ``half_extents`` or full
-    ``extents``/``size``; cylinder ``radius`` + ``height``/``length``, axis along the
-    shape's z). The answer is verified against the shape's own SDF at points of the
-    primitive's surface, so a shape whose conventions differ falls back to a mesh.
+    Parameters
+    ----------
+    gripper : Gripper
+    client : int
+        pybullet client id.
+    directory : str or Path
+        Where the URDF text is written (pybullet loads files only).
 
     Returns
     -------
-    (kind, params) or None
-        kind is "sphere" (radius), "box" (halfExtents) or "cylinder" (radius, height).
+    body : int
+        pybullet body id.
+
+    Raises
+    ------
+    ExecutionError
+        pybullet cannot load the URDF.
     """
-    name = type(shape).__name__.lower()
-    found: tuple[str, dict[str, Any]] | None = None
-    r = _first_attr(shape, ("radius",))
-    if "sphere" in name and r is not None and np.ndim(r) == 0:
-        found = ("sphere", {"radius": float(r)})
-    elif name in ("box", "cuboid") or name.endswith("box"):
-        half = _first_attr(shape, ("half_extents", "half_size"))
-        if half is None:
-            full = _first_attr(shape, ("extents", "size", "dims", "dimensions"))
-            half = None if full is None else np.asarray(full, float) / 2
-        if half is not None and np.shape(half) == (3,):
-            found = ("box", {"halfExtents": [float(v) for v in half]})
-    elif "cylinder" in name and "ellip" not in name and r is not None and np.ndim(r) == 0:
-        h = _first_attr(shape, ("height", "length"))
-        if h is not None and np.ndim(h) == 0:
-            found = ("cylinder", {"radius": float(r), "height": float(h)})
-    if found is None:
-        return None
-    kind, prm = found
-    if kind == "sphere":
-        rr = prm["radius"]
-        local = np.vstack([np.eye(3) * rr, -np.eye(3) * rr])
-    elif kind == "box":
-        hh = np.asarray(prm["halfExtents"])
-        local = np.vstack([np.diag(hh), -np.diag(hh)])
-    else:
-        rr, hh = prm["radius"], prm["height"] / 2
-        local = np.array(
-            [
-                [rr, 0, 0],
-                [0, rr, 0],
-                [-rr, 0, 0],
-                [0, 0, hh],
-                [0, 0, -hh],
-                [rr * 0.5, 0, hh],
-                [0, -rr * 0.5, -hh],
-            ]
-        )
-    T = _geometry_pose(shape)
-    world = local @ T[:3, :3].T + T[:3, 3]
+    path = Path(directory) / f"{gripper.name or 'gripper'}.urdf"
+    path.write_text(gripper.urdf())
     try:
-        ok = np.abs(np.asarray(shape.sdf(world), float)).max() < 1e-6
-    except Exception:  # a shape that cannot answer is not recognised
-        ok = False
-    return found if ok else None
-
-
-def _mesh_arrays(shape: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (v, 3) and faces (f, 3) of the shape's mesh, in the world frame."""
-    mesh = shape.to_mesh()
-    if isinstance(mesh, tuple):
-        V, F = mesh
-    else:
-        V, F = mesh.vertices, mesh.faces
-    V = np.asarray(V, np.float64)
-    F = np.asarray(F, np.int64)
-    # to_mesh() may answer in the world frame (posed) or the shape's own frame: the
-    # SDF vanishes on the surface in the world frame, so ask it
-    idx = np.linspace(0, len(V) - 1, min(len(V), 64)).astype(int)
-    if np.median(np.abs(np.asarray(shape.sdf(V[idx]), float))) > 1e-4:
-        T = _pose(shape)
-        V = V @ T[:3, :3].T + T[:3, 3]
-    return V, F
-
-
-def _is_convex(V: np.ndarray, F: np.ndarray) -> bool:
-    import trimesh
-
-    m = trimesh.Trimesh(V, F, process=False)
-    try:
-        hull = m.convex_hull.volume
-        return bool(m.is_volume and abs(m.volume - hull) <= 1e-3 * hull)
-    except Exception:
-        return False
+        with quiet_stdout():
+            body = p.loadURDF(
+                str(path), useFixedBase=True, flags=GRIPPER_URDF_FLAGS, physicsClientId=client
+            )
+    except p.error as exc:
+        raise ExecutionError(
+            f"pybullet cannot load gripper {gripper.name!r}'s URDF: {exc}"
+        ) from None
+    for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+        p.changeDynamics(body, link, collisionMargin=0.0, physicsClientId=client)
+    return body
 
 
 class World:
@@ -184,7 +105,7 @@ class World:
     mesh_collision : {"auto", "hull", "vhacd", "concave"}
         Collision shape for objects that are not a sphere, box or cylinder: "auto" takes
         the convex hull for convex meshes and a V-HACD decomposition (cached on disk)
-        otherwise; "concave" is exact but about 1000x slower per query (see stack.md).
+        otherwise; "concave" is exact but about 1000x slower per query.
     cache_dir : str, optional
         Where V-HACD decompositions are kept (default ``~/.cache/tactilekit/vhacd``).
     pedestal : float
@@ -199,8 +120,6 @@ class World:
     object_id, table_id, hand_id : int
         pybullet body ids (``table_id`` is -1 without a table).
     arm : ArmBody or None
-    kin : tactilekit.kinematics.ArmKinematics or None
-        Batched FK/IK for this gripper's palm (arm mode).
     hand_links : dict str -> int
         Gripper link name to pybullet link index (the root link is -1).
     hand_joints : tuple of str
@@ -268,7 +187,7 @@ class World:
         if pedestal < 0:
             raise InputError(f"pedestal height must be >= 0, got {pedestal}")
         self.pedestal = float(pedestal)
-        self.shape = self._place(shape, object_position, object_pose, self.pedestal)
+        self.shape = place(shape, object_position, object_pose, self.pedestal)
         if table:
             half = [table_size[0] / 2, table_size[1] / 2, TABLE_THICKNESS / 2]
             types, kw = [p.GEOM_BOX], {"halfExtents": [half], "radii": [0.0], "lengths": [0.0]}
@@ -285,117 +204,26 @@ class World:
                 types, collisionFramePositions=frames, physicsClientId=c, **kw
             )
             self.table_id = p.createMultiBody(0, cs, physicsClientId=c)
-        self.object_collision = "none"
-        self.object_id = self._object_body(mesh_collision, cache_dir)
+        self.object_id, self.object_collision = object_body(
+            c, self.shape, mesh_collision, cache_dir, self._tmp.name
+        )
         # Bullet pads convex meshes with a 1 mm collision margin, which would make the
         # gripper "touch" a mesh object 1 mm early; contact needs exact distances
         p.changeDynamics(self.object_id, -1, collisionMargin=0.0, physicsClientId=c)
         self._load_hand()
-        for link in self.hand_links.values():
-            p.changeDynamics(self.hand_id, link, collisionMargin=0.0, physicsClientId=c)
         self.arm = None
-        self.kin = None
         if arm:
-            from ..kinematics import UR5E_HOME, ArmKinematics
+            from ..kinematics import UR5E_HOME
             from .arm import ArmBody
 
             self.arm = ArmBody(c)
-            self.kin = ArmKinematics.for_gripper(self.gripper)
             self.set_arm(UR5E_HOME)
         else:
             self.set_hand_base(np.eye(4))
 
-    @staticmethod
-    def _place(shape, object_position, object_pose, pedestal=0.0):
-        if object_pose is not None:
-            return shape.with_pose(np.asarray(object_pose, np.float64))
-        pos = np.asarray(object_position, np.float64).reshape(-1)
-        if pos.shape not in ((2,), (3,)):
-            raise InputError(f"object_position must be (x, y) or (x, y, z), got {pos.shape}")
-        T = np.eye(4)
-        T[:2, 3] = pos[:2]
-        if len(pos) == 3:
-            T[2, 3] = pos[2]
-            return shape.with_pose(T)
-        b = _bounds(shape)
-        T[2, 3] = pedestal + (b[1, 2] - b[0, 2]) / 2  # half its height, for a centred frame
-        placed = shape.with_pose(T)
-        low = _bounds(placed)[0, 2] - pedestal
-        if abs(low) > 1e-9:  # frame not centred: lift so the lowest point is on the support
-            T[2, 3] -= low
-            placed = shape.with_pose(T)
-        return placed
-
-    def _object_body(self, mesh_collision: str, cache_dir: str | None) -> int:
-        c = self.client
-        prim = primitive_of(self.shape)
-        T = _geometry_pose(self.shape)
-        if prim is not None:
-            kind, prm = prim
-            geom = {"sphere": p.GEOM_SPHERE, "box": p.GEOM_BOX, "cylinder": p.GEOM_CYLINDER}
-            cs = p.createCollisionShape(geom[kind], physicsClientId=c, **prm)
-            self.object_collision = kind
-            return p.createMultiBody(
-                0,
-                cs,
-                basePosition=T[:3, 3].tolist(),
-                baseOrientation=matrix_to_quat(T[:3, :3]).tolist(),
-                physicsClientId=c,
-            )
-        V, F = _mesh_arrays(self.shape)
-        mode = mesh_collision
-        if mode == "auto":
-            mode = "hull" if _is_convex(V, F) else "vhacd"
-        if mode == "hull":
-            cs = p.createCollisionShape(p.GEOM_MESH, vertices=V.tolist(), physicsClientId=c)
-        elif mode == "concave":
-            cs = p.createCollisionShape(
-                p.GEOM_MESH,
-                vertices=V.tolist(),
-                indices=F.reshape(-1).tolist(),
-                flags=p.GEOM_FORCE_CONCAVE_TRIMESH,
-                physicsClientId=c,
-            )
-        else:
-            path = self._vhacd(V, F, cache_dir)
-            cs = p.createCollisionShape(p.GEOM_MESH, fileName=path, physicsClientId=c)
-        self.object_collision = mode
-        return p.createMultiBody(0, cs, physicsClientId=c)
-
-    def _vhacd(self, V: np.ndarray, F: np.ndarray, cache_dir: str | None) -> str:
-        """Convex decomposition of a world-frame mesh, cached by its content."""
-        import trimesh
-
-        root = Path(cache_dir or os.path.join(Path.home(), ".cache", "tactilekit", "vhacd"))
-        root.mkdir(parents=True, exist_ok=True)
-        key = hashlib.sha1(np.round(V, 7).tobytes() + F.tobytes()).hexdigest()[:16]
-        out = root / f"{key}.obj"
-        if not out.exists():
-            src = Path(self._tmp.name) / f"{key}-in.obj"
-            trimesh.Trimesh(V, F, process=False).export(src)
-            tmp_out = root / f"{key}.{os.getpid()}.tmp.obj"
-            log.info("V-HACD decomposition of a %d-face mesh (cached in %s)", len(F), root)
-            with quiet_stdout():
-                p.vhacd(
-                    str(src),
-                    str(tmp_out),
-                    str(Path(self._tmp.name) / "vhacd.log"),
-                    physicsClientId=self.client,
-                )
-            os.replace(tmp_out, out)  # atomic, so a concurrent world never reads half a file
-        return str(out)
-
     def _load_hand(self) -> None:
         c = self.client
-        path = Path(self._tmp.name) / f"{self.gripper.name or 'gripper'}.urdf"
-        path.write_text(self.gripper.urdf())
-        try:
-            with quiet_stdout():
-                self.hand_id = p.loadURDF(str(path), useFixedBase=True, physicsClientId=c)
-        except p.error as exc:
-            raise ExecutionError(
-                f"pybullet cannot load gripper {self.gripper.name!r}'s URDF: {exc}"
-            ) from None
+        self.hand_id = load_gripper(self.gripper, c, self._tmp.name)
         n = p.getNumJoints(self.hand_id, physicsClientId=c)
         root = p.getBodyInfo(self.hand_id, physicsClientId=c)[0].decode()
         self.hand_links: dict[str, int] = {root: -1}
@@ -408,7 +236,7 @@ class World:
             self._hand_parent[j] = info[16]
         # pybullet places a body by its base's centre-of-mass frame, not its URDF frame
         pos, orn = p.getDynamicsInfo(self.hand_id, -1, physicsClientId=c)[3:5]
-        self._hand_inertial = pose_matrix(np.array(pos), np.array(orn))
+        self._hand_inertial = pose_from_quat(np.array(pos), np.array(orn))
         groups = self.gripper.finger_groups()
         names: list[str] = []
         for g in groups:
@@ -489,7 +317,7 @@ class World:
             )
             pos = np.array([s[4] for s in states])
             orn = np.array([s[5] for s in states])
-            out[real] = pose_matrix(pos, orn)
+            out[real] = pose_from_quat(pos, orn)
         for i, v in enumerate(links):
             if v < 0:
                 out[i] = self.hand_base
@@ -507,111 +335,6 @@ class World:
     def arm_q(self) -> np.ndarray | None:
         """(6,) float64 arm joints, rad, or None in floating mode."""
         return None if self.arm is None else self.arm.q.copy()
-
-    # -- distances -----------------------------------------------------------------------
-    def hand_distances(self, body: int, max_distance: float) -> dict[int, float]:
-        """Smallest signed distance of each gripper link to ``body`` within a range.
-
-        Parameters
-        ----------
-        body : int
-            pybullet body (e.g. :attr:`object_id`, :attr:`table_id`).
-        max_distance : float
-            Links farther than this are left out, m.
-
-        Returns
-        -------
-        dict link index -> distance (m, negative when penetrating)
-        """
-        out: dict[int, float] = {}
-        if body < 0:
-            return out
-        for pt in p.getClosestPoints(self.hand_id, body, max_distance, physicsClientId=self.client):
-            link, d = pt[3], pt[8]
-            if d < out.get(link, np.inf):
-                out[link] = d
-        return out
-
-    def collisions(self, margin: float = 0.0, hand_object: bool = True) -> list[str]:
-        """What collides in the current configuration (an empty list when nothing).
-
-        Checks the arm (if any) against the table (its base excepted), the object and
-        itself (non-adjacent links), the gripper against the table, the arm (but not the
-        wrist it is mounted on) and, with ``hand_object``, the object.
-
-        Parameters
-        ----------
-        margin : float
-            Anything closer than this counts as a collision, m.
-        """
-        c = self.client
-        hits: list[str] = []
-
-        def close(a, b, **kw):
-            return [
-                pt
-                for pt in p.getClosestPoints(a, b, margin, physicsClientId=c, **kw)
-                if pt[8] < margin
-            ]
-
-        if self.table_id >= 0 and close(self.hand_id, self.table_id):
-            hits.append("hand-table")
-        if hand_object and close(self.hand_id, self.object_id):
-            hits.append("hand-object")
-        if self.arm is not None:
-            from .arm import MOUNT_LINK, TABLE_EXEMPT_LINKS, self_collision_pairs
-
-            a = self.arm.id
-            if self.table_id >= 0 and any(
-                pt[3] not in TABLE_EXEMPT_LINKS for pt in close(a, self.table_id)
-            ):
-                hits.append("arm-table")
-            if close(a, self.object_id):
-                hits.append("arm-object")
-            if any(pt[4] != MOUNT_LINK for pt in close(self.hand_id, a)):
-                hits.append("hand-arm")
-            for la, lb in self_collision_pairs():
-                if close(a, a, linkIndexA=la, linkIndexB=lb):
-                    hits.append(f"arm-self-{la}-{lb}")
-                    break
-        return hits
-
-    def is_valid(self, q: np.ndarray, margin: float = 0.0, hand_object: bool = True) -> np.ndarray:
-        """Batched validity for a planner: within joint limits and collision-free.
-
-        The gripper keeps its current finger positions; the arm is put back where it
-        was afterwards.
-
-        Parameters
-        ----------
-        q : (k, 6) float64
-            Arm configurations, rad.
-        margin : float
-            Clearance below which a pair counts as colliding, m.
-        hand_object : bool
-            Count gripper-object contact as a collision (True for free-space motion).
-
-        Returns
-        -------
-        valid : (k,) bool
-        """
-        if self.arm is None:
-            raise InputError("is_valid needs an arm; this world's gripper is floating")
-        Q = np.asarray(q, np.float64)
-        if Q.ndim == 1:
-            Q = Q[None]
-        if Q.ndim != 2 or Q.shape[1] != 6:
-            raise InputError(f"configurations must have shape (k, 6), got {np.shape(q)}")
-        inside = np.all((Q >= self.arm.lower - 1e-9) & (Q <= self.arm.upper + 1e-9), axis=1)
-        out = np.zeros(len(Q), bool)
-        q0 = self.arm.q.copy()
-        try:
-            for i in np.flatnonzero(inside):
-                self.set_arm(Q[i])
-                out[i] = not self.collisions(margin, hand_object)
-        finally:
-            self.set_arm(q0)
-        return out
 
     # -- lifetime ------------------------------------------------------------------------
     def close(self) -> None:

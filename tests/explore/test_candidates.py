@@ -5,7 +5,6 @@ from tactilekit.errors import InputError
 from tactilekit.explore.candidates import (
     CandidateConfig,
     information_gain,
-    palm_poses,
     sample_candidates,
 )
 from tactilekit.types import Belief
@@ -23,17 +22,27 @@ def test_information_gain_is_the_self_information():
     np.testing.assert_allclose(information_gain(d, 0.01), -np.log(np.exp(-(d**2) / 2e-4)))
 
 
-def test_palm_poses_face_the_surface():
-    rng = np.random.default_rng(1)
-    pts, nrm = sphere(50, rng=rng)
-    T = palm_poses(pts, nrm, rng.uniform(-np.pi, np.pi, 50), standoff=0.05)
+def test_candidate_poses_face_their_targets_with_uniform_yaw():
+    pts, nrm = sphere(2000)
+    belief = Belief(pts, nrm)
+    cand = sample_candidates(belief, pts[pts[:, 0] > 0.01], np.random.default_rng(1))
+    T = cand.poses
     R = T[:, :3, :3]
-    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.tile(np.eye(3), (50, 1, 1)), atol=1e-9)
+    n = cand.targets / 0.03  # the sphere's outward normals
+    np.testing.assert_allclose(
+        R @ R.transpose(0, 2, 1), np.tile(np.eye(3), (len(T), 1, 1)), atol=1e-9
+    )
     np.testing.assert_allclose(np.linalg.det(R), 1.0)
-    np.testing.assert_allclose(T[:, :3, 2], -nrm, atol=1e-9)  # palm normal into the object
-    np.testing.assert_allclose(np.linalg.norm(T[:, :3, 3] - pts, axis=1), 0.05)
-    # Travelling along the palm normal from the start pose reaches the target.
-    np.testing.assert_allclose(T[:, :3, 3] + 0.05 * T[:, :3, 2], pts, atol=1e-12)
+    np.testing.assert_allclose(T[:, :3, 2], -n, atol=1e-9)  # palm normal into the object
+    # Travelling the standoff along the palm normal from the start pose reaches the target.
+    np.testing.assert_allclose(T[:, :3, 3] + 0.05 * T[:, :3, 2], cand.targets, atol=1e-12)
+    # The yaw is uniform: measured from facing_frame's reference, no quarter is favoured.
+    from tactilekit.transforms import facing_frame
+
+    ref = facing_frame(cand.targets, n)  # yaw 0
+    yaw = np.arctan2(np.sum(T[:, :3, 0] * ref[:, :3, 1], 1), np.sum(T[:, :3, 0] * ref[:, :3, 0], 1))
+    counts = np.histogram(yaw, bins=4, range=(-np.pi, np.pi))[0]
+    assert counts.min() > 0.15 * len(T)
 
 
 def test_candidates_avoid_what_is_measured():

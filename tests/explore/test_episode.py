@@ -123,7 +123,7 @@ def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
         time=np.zeros(n),
     )
     cfg = ExploreConfig()
-    floating = SimpleNamespace(world=SimpleNamespace(arm=None))
+    floating = SimpleNamespace(arm=None)
     ex = Explorer(floating, None, None, {}, "palm-rolling", cfg, np.random.default_rng(1))
 
     def target(decision):
@@ -169,20 +169,20 @@ def test_an_arm_stuck_in_the_object_is_jogged_free():
 
     robot = make_robot(load_object("box-small"), create("gripper", "inspire"), arm=True)
     try:
-        world = robot.world
-        shape = world.shape
+        arm = robot.arm
+        shape = robot.shape
         # The bounding sphere is 52 mm from the centre, the top face 30 mm: the palm
         # ends 13 mm inside the box.
         pose = facing_pose(shape, np.array([0.0, 0.0, 1.0]), standoff=-0.035)
-        q, ok = world.kin.ik(pose[None], seed=world.arm_q)
+        q, ok = arm.ik(pose[None], seed=arm.joint_positions())
         assert ok[0]
-        world.set_arm(q[0])
-        assert not world.is_valid(world.arm_q[None])[0]
+        robot.set_arm(q[0])
+        assert not arm.is_valid(arm.joint_positions()[None])[0]
         ex = Explorer(
             robot, None, None, {}, "palm-rolling", ExploreConfig(), np.random.default_rng(0)
         )
         assert ex._escape()
-        assert world.is_valid(world.arm_q[None])[0]
-        assert np.abs(world.arm_q - q[0]).max() <= 0.4  # a jog, not a new pose
+        assert arm.is_valid(arm.joint_positions()[None])[0]
+        assert np.abs(arm.joint_positions() - q[0]).max() <= 0.4  # a jog, not a new pose
     finally:
-        robot.world.close()
+        robot.close()

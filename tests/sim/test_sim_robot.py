@@ -81,7 +81,7 @@ def test_close_until_contact_stops_fingers_at_a_box(pincer, shapes):
         assert set(result) == {"a", "b"}
         for g in ("a", "b"):
             assert 0.0 < result[g] < 1.0  # stopped by the box, not the joint limit
-            c = r._group_clearance(g)
+            c = r.control.group_clearance(g)
             assert 0.0 <= c < SKIN_DEPTH
         frame = r.read_tactile()
         assert {1, 2} <= set(frame.sensor_ids.tolist())  # both fingers feel the box
@@ -215,7 +215,7 @@ def test_arm_approach_follows_a_straight_line(arm_robot, palm_pose_fn):
     traj = r.take_trajectory()
     assert traj.joint_names[:6] == r.world.arm.joint_names and len(traj.joint_names) == 8
     assert np.abs(np.diff(traj.positions, axis=0)).max() < 0.3  # no joint jumps
-    palms = r.world.kin.palm_fk(traj.positions[:, :6])
+    palms = r.arm.kinematics.palm_fk(traj.positions[:, :6])
     # every waypoint on the approach line
     np.testing.assert_allclose(palms[:, :2, 3], np.tile([0.5, 0.0], (len(traj), 1)), atol=1e-4)
 
@@ -293,13 +293,13 @@ def test_execute_follows_a_planned_path(arm_robot):
     r.set_arm(UR5E_HOME)
     r.take_trajectory()
     goal = UR5E_HOME + np.array([0.3, -0.1, 0.1, 0.0, 0.2, 0.0])
-    arm = r.world.arm
-    problem = PlanningProblem(arm.joint_names, arm.lower, arm.upper, UR5E_HOME, goal, r.is_valid)
+    arm = r.arm
+    problem = PlanningProblem(arm.joint_names, arm.lower, arm.upper, UR5E_HOME, goal, arm.is_valid)
     plan = LinearPlanner().plan(problem)
     assert plan.ok
     t0 = r.time
     r.execute(plan.trajectory)
-    np.testing.assert_allclose(r.world.arm_q, goal)
+    np.testing.assert_allclose(r.arm.joint_positions(), goal)
     assert r.time - t0 == pytest.approx(plan.trajectory.duration)
     traj = r.take_trajectory()
     np.testing.assert_allclose(traj.positions[-1, :6], goal)

@@ -3,9 +3,10 @@ import pybullet as p
 import pytest
 
 from tactilekit.errors import InputError
-from tactilekit.kinematics import UR5E_HOME
+from tactilekit.kinematics import UR5E_HOME, ArmKinematics
 from tactilekit.sim import World
-from tactilekit.sim.world import primitive_of
+from tactilekit.sim.collision import collisions, hand_distances, is_valid
+from tactilekit.sim.objects import primitive_of
 
 
 @pytest.fixture(scope="module")
@@ -17,14 +18,14 @@ def arm_world(pincer, shapes):
 
 def test_floating_world_builds_with_object_on_the_table(pincer, shapes):
     with World(shapes["Sphere"](0.05), pincer, arm=False) as w:
-        assert w.arm is None and w.kin is None
+        assert w.arm is None
         np.testing.assert_allclose(w.shape.pose[:3, 3], [0.5, 0.0, 0.05])
         assert w.object_collision == "sphere"
         assert abs(w.shape.bounds[0, 2]) < 1e-12  # resting on z = 0
         assert w.hand_joints == ("finger_a_joint", "finger_b_joint")
         assert set(w.hand_links) == {"base", "finger_a", "finger_b"}
         with pytest.raises(InputError):
-            w.is_valid(np.zeros((1, 6)))
+            is_valid(w, np.zeros((1, 6)))
 
 
 def test_world_places_the_gripper_root_by_its_urdf_frame(pincer, shapes):
@@ -61,7 +62,7 @@ def test_unrecognised_shape_gets_a_convex_hull(pincer, shapes):
         T = np.eye(4)
         T[:3, 3] = [0.5, 0.0, 0.25]  # root 0.2 m above the sphere's top at z = 0.1
         w.set_hand_base(T)
-        d = w.hand_distances(w.object_id, 0.5)
+        d = hand_distances(w, w.object_id, 0.5)
         # the palm box's lowest point is the root origin: no collision margin padding
         assert abs(d[-1] - 0.15) < 2e-3
 
@@ -82,7 +83,8 @@ def test_several_worlds_coexist(pincer, shapes):
 def test_arm_world_mounts_the_gripper_on_tool0(arm_world, pincer):
     w = arm_world
     w.set_arm(UR5E_HOME)
-    np.testing.assert_allclose(w.hand_base, w.kin.fk(UR5E_HOME)[0] @ pincer.mount(), atol=1e-5)
+    kin = ArmKinematics.for_gripper(pincer)
+    np.testing.assert_allclose(w.hand_base, kin.fk(UR5E_HOME)[0] @ pincer.mount(), atol=1e-5)
     np.testing.assert_allclose(w.arm_q, UR5E_HOME)
 
 
@@ -93,18 +95,19 @@ def test_is_valid_reports_the_hand_in_the_table(arm_world, pincer):
     T = np.eye(4)
     T[:3, :3] = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])
     T[:3, 3] = [0.35, 0.25, -0.02]
-    q, ok = w.kin.ik(T[None], seed=UR5E_HOME)
+    kin = ArmKinematics.for_gripper(pincer)
+    q, ok = kin.ik(T[None], seed=UR5E_HOME)
     assert ok[0]
     T_up = T.copy()
     T_up[2, 3] = 0.35
-    q_up, ok_up = w.kin.ik(T_up[None], seed=UR5E_HOME)
+    q_up, ok_up = kin.ik(T_up[None], seed=UR5E_HOME)
     assert ok_up[0]
     before = w.arm_q.copy()
-    valid = w.is_valid(np.vstack([UR5E_HOME, q[0], q_up[0]]))
+    valid = is_valid(w, np.vstack([UR5E_HOME, q[0], q_up[0]]))
     assert valid.tolist() == [True, False, True]
     np.testing.assert_allclose(w.arm_q, before)  # state restored
     w.set_arm(q[0])
-    assert "hand-table" in w.collisions()
+    assert "hand-table" in collisions(w)
     w.set_arm(before)
 
 
@@ -113,7 +116,7 @@ def test_is_valid_checks_joint_limits_and_self_collision(arm_world):
     out_of_limits = UR5E_HOME.copy()
     out_of_limits[2] = 3.5  # elbow beyond pi
     folded = np.array([0.0, -1.57, 3.1, 0.0, 0.0, 0.0])  # forearm folded onto the upper arm
-    valid = w.is_valid(np.vstack([out_of_limits, folded]))
+    valid = is_valid(w, np.vstack([out_of_limits, folded]))
     assert not valid.any()
     with pytest.raises(InputError):
-        w.is_valid(np.zeros((3, 5)))
+        is_valid(w, np.zeros((3, 5)))

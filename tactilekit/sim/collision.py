@@ -1,0 +1,128 @@
+"""Distances, collisions and batched validity in a :class:`~tactilekit.sim.world.World`.
+
+Everything here asks pybullet's closest-point queries about the world's current
+configuration; :func:`is_valid` moves the arm through a batch of configurations and puts
+it back. The checks, pair by pair, are in :func:`collisions`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import InputError
+from ._pb import p
+from .arm import MOUNT_LINK, TABLE_EXEMPT_LINKS, self_collision_pairs
+
+if TYPE_CHECKING:
+    from .world import World
+
+
+def hand_distances(world: World, body: int, max_distance: float) -> dict[int, float]:
+    """Smallest signed distance of each gripper link to ``body`` within a range.
+
+    Parameters
+    ----------
+    world : World
+    body : int
+        pybullet body (e.g. ``world.object_id``, ``world.table_id``); -1 gives nothing.
+    max_distance : float
+        Links farther than this are left out, m.
+
+    Returns
+    -------
+    dict link index -> distance (m, negative when penetrating)
+    """
+    out: dict[int, float] = {}
+    if body < 0:
+        return out
+    for pt in p.getClosestPoints(world.hand_id, body, max_distance, physicsClientId=world.client):
+        link, d = pt[3], pt[8]
+        if d < out.get(link, np.inf):
+            out[link] = d
+    return out
+
+
+def collisions(world: World, margin: float = 0.0, hand_object: bool = True) -> list[str]:
+    """What collides in the current configuration (an empty list when nothing).
+
+    Checks the arm (if any) against the table (its base excepted), the object and
+    itself (non-adjacent links), the gripper against the table, the arm (but not the
+    wrist it is mounted on) and, with ``hand_object``, the object.
+
+    Parameters
+    ----------
+    margin : float
+        Anything closer than this counts as a collision, m.
+    """
+    c = world.client
+    hits: list[str] = []
+
+    def close(a, b, **kw):
+        return [
+            pt for pt in p.getClosestPoints(a, b, margin, physicsClientId=c, **kw) if pt[8] < margin
+        ]
+
+    if world.table_id >= 0 and close(world.hand_id, world.table_id):
+        hits.append("hand-table")
+    if hand_object and close(world.hand_id, world.object_id):
+        hits.append("hand-object")
+    if world.arm is not None:
+        a = world.arm.id
+        if world.table_id >= 0 and any(
+            pt[3] not in TABLE_EXEMPT_LINKS for pt in close(a, world.table_id)
+        ):
+            hits.append("arm-table")
+        if close(a, world.object_id):
+            hits.append("arm-object")
+        if any(pt[4] != MOUNT_LINK for pt in close(world.hand_id, a)):
+            hits.append("hand-arm")
+        for la, lb in self_collision_pairs():
+            if close(a, a, linkIndexA=la, linkIndexB=lb):
+                hits.append(f"arm-self-{la}-{lb}")
+                break
+    return hits
+
+
+def is_valid(
+    world: World, q: np.ndarray, margin: float = 0.0, hand_object: bool = True
+) -> np.ndarray:
+    """Batched validity for a planner: within joint limits and collision-free.
+
+    The gripper keeps its current finger positions; the arm is put back where it
+    was afterwards.
+
+    Parameters
+    ----------
+    world : World
+        With an arm.
+    q : (k, 6) float64
+        Arm configurations, rad.
+    margin : float
+        Clearance below which a pair counts as colliding, m.
+    hand_object : bool
+        Count gripper-object contact as a collision (True for free-space motion).
+
+    Returns
+    -------
+    valid : (k,) bool
+    """
+    arm = world.arm
+    if arm is None:
+        raise InputError("is_valid needs an arm; this world's gripper is floating")
+    Q = np.asarray(q, np.float64)
+    if Q.ndim == 1:
+        Q = Q[None]
+    if Q.ndim != 2 or Q.shape[1] != 6:
+        raise InputError(f"configurations must have shape (k, 6), got {np.shape(q)}")
+    inside = np.all((Q >= arm.lower - 1e-9) & (Q <= arm.upper + 1e-9), axis=1)
+    out = np.zeros(len(Q), bool)
+    q0 = arm.q.copy()
+    try:
+        for i in np.flatnonzero(inside):
+            world.set_arm(Q[i])
+            out[i] = not collisions(world, margin, hand_object)
+    finally:
+        world.set_arm(q0)
+    return out

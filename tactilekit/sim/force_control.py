@@ -1,0 +1,420 @@
+"""Emulated force and torque control: the simulator's motions under contact.
+
+Motions are kinematic: every step sets a pose, then asks the object's SDF (taxels) and
+pybullet (gripper links, table) how far things are. Force and torque control are
+emulated with distances instead of forces (see ``docs/simulator.md``):
+
+* the *effective clearance* of a set of taxels and links is
+  ``min(sdf at the taxels, pybullet distance of the links + skin_depth)``: a taxel is
+  in contact when its SDF is below the skin depth, and a rigid link may press up to one
+  skin depth into the object (the compliance of skin and object; contact between two
+  taxels is then still felt by the taxels nearby). *Contact* means
+  ``clearance < skin_depth``, *too deep* means ``clearance < 0`` (a taxel inside the
+  object, or a link more than a skin depth in). Controlled motions keep the clearance
+  in the band ``[0, skin_depth)``. The table counts like the object, without taxels.
+* approach: conservative advancement along the direction (a rigid translation by ``s``
+  changes every distance by at most ``s``, so jumping by ``clearance - skin/2`` can never
+  pass through the surface), capped at ``max_jump``; the last steps are sub-millimetre.
+* closing (torque-limited): each finger group steps its actuator on its own; a step that
+  would push the finger inside the object is bisected back to the first touching value.
+* move keeping contact (hybrid force/position control): the commanded motion runs in
+  steps of at most ``linear_step`` / ``angular_step``; after each step the palm is
+  corrected along its normal so the deepest contact is back in the band (back off when
+  too deep, push in up to ``max_push`` when contact was lost). Along a commanded
+  translation that is (nearly) the palm normal itself (retracting) the normal is
+  position-controlled, so only backing off applies.
+
+With an arm every Cartesian step is a damped least-squares IK step
+(:func:`tactilekit.kinematics.damped_least_squares`) seeded from the current joints; a
+step that does not converge, leaves the joint limits, jumps the joints (a singularity) or
+collides the arm stops the motion. Nothing ever teleports.
+
+Each motion is a generator: it yields the duration of every step, after which the
+caller (:class:`~tactilekit.sim.robot.SimRobot`) records a tactile reading and the
+joints, and returns a :class:`Outcome`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Generator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..kinematics import damped_least_squares
+from ..transforms import rotation_about
+from .collision import collisions, hand_distances
+from .sensing import TaxelSensor
+from .world import World
+
+
+@dataclass
+class Outcome:
+    """How a motion ended.
+
+    Attributes
+    ----------
+    status : str
+        See :attr:`tactilekit.interfaces.Robot.status`.
+    failure : str or None
+        Why the motion had to stop, when it had to (the robot then fails with it).
+    travelled : float or None
+        An approach's distance to contact, m (None when nothing was touched).
+    """
+
+    status: str
+    failure: str | None = None
+    travelled: float | None = None
+
+
+#: A motion: yields each step's duration (s), returns how it ended.
+Motion = Generator[float, None, Outcome]
+
+
+def _shifted(T: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    out = T.copy()
+    out[:3, 3] += offset
+    return out
+
+
+class ForceControl:
+    """The palm and finger controllers of a gripper in a :class:`World`.
+
+    Parameters
+    ----------
+    world : World
+    sensor : TaxelSensor
+    skin_depth : float
+        Contact band, m.
+    linear_step, angular_step : float
+        Largest step of a controlled palm motion, m and rad.
+    finger_step : float
+        Actuator increment while closing or opening (0..1 range).
+    linear_speed, angular_speed, finger_speed : float
+        Speeds that time the steps: m/s, rad/s, actuator range per s.
+    max_jump : float
+        Longest single step of an approach in free space, m.
+    max_push : float
+        How far the palm controller pushes in along the palm normal, per step, to find
+        lost contact before it gives up, m.
+    check_arm_collisions : bool
+        Stop a motion when the arm would hit the table, the object or itself.
+
+    Attributes
+    ----------
+    actuation : dict str -> float
+        Current actuator value of each finger group, 0 open .. 1 closed.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        sensor: TaxelSensor,
+        skin_depth: float,
+        linear_step: float,
+        angular_step: float,
+        finger_step: float,
+        linear_speed: float,
+        angular_speed: float,
+        finger_speed: float,
+        max_jump: float,
+        max_push: float,
+        check_arm_collisions: bool,
+    ):
+        self.world = world
+        self.sensor = sensor
+        self.skin = float(skin_depth)
+        self.linear_step = float(linear_step)
+        self.angular_step = float(angular_step)
+        self.finger_step = float(finger_step)
+        self.linear_speed = float(linear_speed)
+        self.angular_speed = float(angular_speed)
+        self.finger_speed = float(finger_speed)
+        self.max_jump = float(max_jump)
+        self.max_push = float(max_push)
+        self.check_arm_collisions = check_arm_collisions
+        gripper = world.gripper
+        self._palm_in_root = np.asarray(gripper.palm_frame(), np.float64)
+        self._root_in_palm = np.linalg.inv(self._palm_in_root)
+        tool_to_palm = np.asarray(gripper.mount(), np.float64) @ self._palm_in_root
+        self._palm_to_tool = np.linalg.inv(tool_to_palm)
+        self.groups = {g.name: g for g in gripper.finger_groups()}
+        self._group_links = {n: world.link_descendants(g.joints) for n, g in self.groups.items()}
+        self._group_taxels = {n: sensor.link_mask(ls) for n, ls in self._group_links.items()}
+        self._all_taxels = np.ones(len(sensor), bool)
+        self.actuation = {n: 0.0 for n in self.groups}
+        self.apply_actuation()
+
+    # -- palm and fingers ----------------------------------------------------------------
+    def palm_pose(self) -> np.ndarray:
+        """(4, 4) float64: the palm frame in the world."""
+        return self.world.hand_base @ self._palm_in_root
+
+    def place_palm(self, T: np.ndarray) -> None:
+        """Put a floating gripper's palm at ``T : (4, 4)`` at once."""
+        self.world.set_hand_base(T @ self._root_in_palm)
+
+    def set_actuation(self, values: Mapping[str, float]) -> None:
+        """Set finger group actuators at once, 0 open .. 1 closed (names checked by the
+        caller)."""
+        for name, a in values.items():
+            self.actuation[name] = float(np.clip(a, 0.0, 1.0))
+        self.apply_actuation()
+
+    def apply_actuation(self) -> None:
+        """Put every driven joint where the actuators say."""
+        q: dict[str, Any] = {}
+        for name, g in self.groups.items():
+            q.update(zip(g.joints, g.joint_positions(self.actuation[name]), strict=True))
+        if q:
+            self.world.set_hand_joints(q)
+
+    def _set_group(self, name: str, a: float) -> None:
+        self.actuation[name] = float(np.clip(a, 0.0, 1.0))
+        g = self.groups[name]
+        self.world.set_hand_joints(
+            dict(zip(g.joints, g.joint_positions(self.actuation[name]), strict=True))
+        )
+
+    def step_palm(self, P: np.ndarray) -> str | None:
+        """Move the palm to ``P`` by one small Cartesian step; None or why it cannot."""
+        w = self.world
+        if w.arm is None:
+            self.place_palm(P)
+            return None
+        arm = w.arm
+        q0 = arm.q.copy()
+        q, converged = damped_least_squares(
+            q0[None],
+            (P @ self._palm_to_tool)[None],
+            arm.jacobian_at,
+            arm.lower,
+            arm.upper,
+            iterations=30,
+            max_step=0.25,  # keep each iteration in the linear regime
+            pos_tol=1e-5,
+            rot_tol=1e-4,
+        )
+        arm.set_q(q0)  # the solver leaves the arm at its last iterate
+        q = q[0]
+        if not (converged[0] and arm.within_limits(q)):
+            return "unreachable"
+        if np.abs(q - q0).max() > 0.3:  # a joint flip means a singularity, not a step
+            return "unreachable"
+        w.set_arm(q)
+        if self.check_arm_collisions:
+            hits = [h for h in collisions(w, hand_object=False) if h != "hand-table"]
+            if hits:
+                w.set_arm(q0)
+                return "collision"
+        return None
+
+    # -- distances -----------------------------------------------------------------------
+    def clearance(
+        self, links: set[int] | None = None, taxels: np.ndarray | None = None, reach: float = 0.0
+    ) -> tuple[float, float]:
+        """Effective clearance of the chosen taxels and links to the object and the table.
+
+        ``min(taxel sdf, link distance + skin)``: taxels touch when this is below the skin
+        depth, and the rigid links may press up to one skin depth into the object (the
+        compliance of skin and object) before it goes negative. Distances beyond
+        ``reach`` may be reported as that bound or more. Both values are m.
+        """
+        mask = self._all_taxels if taxels is None else taxels
+        sdf = self.sensor.sdf()
+        obj = float(sdf[mask].min()) if mask.any() else math.inf
+        w = self.world
+        for link, d in hand_distances(w, w.object_id, reach).items():
+            if links is None or link in links:
+                obj = min(obj, d + self.skin)
+        table = math.inf
+        for link, d in hand_distances(w, w.table_id, reach).items():
+            if links is None or link in links:
+                table = min(table, d + self.skin)
+        return obj, table
+
+    def group_clearance(self, name: str) -> float:
+        """Effective clearance (m) of one finger group to the object or the table."""
+        obj, table = self.clearance(self._group_links[name], self._group_taxels[name])
+        return min(obj, table)
+
+    def touching(self, name: str) -> bool:
+        """Whether finger group ``name`` is in contact."""
+        return self.group_clearance(name) < self.skin
+
+    # -- motions -------------------------------------------------------------------------
+    def approach(self, d: np.ndarray, max_distance: float) -> Motion:
+        """Move the palm along the unit ``d`` until a taxel or link touches."""
+        travelled = 0.0
+        half = self.skin / 2
+        while True:
+            obj, table = self.clearance(reach=self.max_jump)
+            if obj < self.skin:
+                return Outcome("contact", travelled=travelled)
+            if table < self.skin:
+                return Outcome("table")
+            remaining = max_distance - travelled
+            if remaining <= 1e-12:
+                return Outcome("no-contact")
+            s = min(obj - half, table - half, self.max_jump, remaining)
+            why = self.step_palm(_shifted(self.palm_pose(), s * d))
+            if why is not None:
+                return Outcome(why, f"approach stopped after {travelled:.4f} m: {why}")
+            travelled += s
+            yield s / self.linear_speed
+
+    def close(self, names: list[str]) -> Motion:
+        """Close each of the finger groups ``names`` on its own until it touches, stalls or
+        is fully closed, all in lockstep."""
+        active = [n for n in names if self.actuation[n] < 1.0 and not self.touching(n)]
+        while active:
+            moved = 0.0
+            for n in list(active):
+                a0 = self.actuation[n]
+                self._close_step(n, a0, min(1.0, a0 + self.finger_step))
+                moved = max(moved, self.actuation[n] - a0)
+                if self.actuation[n] >= 1.0 or self.touching(n) or self.actuation[n] == a0:
+                    active.remove(n)
+            yield moved / self.finger_speed
+        return Outcome("ok")
+
+    def _close_step(self, name: str, a0: float, a1: float) -> None:
+        """Try actuator ``a1``; if the finger would go inside, bisect back toward ``a0``."""
+        self._set_group(name, a1)
+        if self.group_clearance(name) >= 0.0:
+            return
+        lo, hi = a0, a1  # clearance(lo) >= 0 > clearance(hi)
+        for _ in range(16):
+            mid = (lo + hi) / 2
+            self._set_group(name, mid)
+            c = self.group_clearance(name)
+            if c < 0.0:
+                hi = mid
+            elif c >= self.skin:
+                lo = mid
+            else:
+                return
+        self._set_group(name, lo)
+
+    def _yield_group(self, name: str) -> None:
+        """Open a finger that the arm pushed inside the object until it is outside again."""
+        if self.group_clearance(name) >= 0.0:
+            return
+        hi = self.actuation[name]
+        lo = hi
+        while lo > 0.0:  # find an opening value that is clear
+            lo = max(0.0, lo - self.finger_step)
+            self._set_group(name, lo)
+            if self.group_clearance(name) >= 0.0:
+                break
+        for _ in range(12):  # then come back to the touching value
+            mid = (lo + hi) / 2
+            self._set_group(name, mid)
+            if self.group_clearance(name) < 0.0:
+                hi = mid
+            else:
+                lo = mid
+        self._set_group(name, lo)
+
+    def open(self) -> Motion:
+        """Open every finger group fully, in steps."""
+        start = dict(self.actuation)
+        top = max(start.values(), default=0.0)
+        n = math.ceil(top / self.finger_step - 1e-9) if top > 0 else 0
+        for i in range(1, n + 1):
+            for g, a in start.items():
+                self.actuation[g] = a * (1.0 - i / n)
+            self.apply_actuation()
+            yield top / n / self.finger_speed
+        return Outcome("ok")
+
+    def move(
+        self,
+        t: np.ndarray,
+        axis: np.ndarray,
+        angle: float,
+        pivot: np.ndarray | None,
+        curl: list[str],
+        keep_palm_contact: bool,
+    ) -> Motion:
+        """Translate the palm by ``t`` and rotate it by ``angle`` about the unit ``axis``
+        through ``pivot`` (the palm origin when None), keeping light contact; the groups
+        in ``curl`` keep curling until they touch at every step."""
+        P0 = self.palm_pose()
+        piv = P0[:3, 3].copy() if pivot is None else np.asarray(pivot, np.float64).reshape(3)
+        tl = float(np.linalg.norm(t))
+        steps = max(
+            1,
+            math.ceil(tl / self.linear_step - 1e-9),
+            math.ceil(abs(angle) / self.angular_step - 1e-9),
+        )
+        u = t / tl if tl > 0 else None
+        lost = 0
+        for i in range(steps):
+            D = rotation_about(axis, angle / steps, piv + t * (i / steps))
+            D[:3, 3] += t / steps
+            why = self.step_palm(D @ self.palm_pose())
+            if why is not None:
+                return Outcome(why, f"move stopped at step {i} of {steps}: {why}")
+            for n in curl:
+                self._yield_group(n)
+                while self.actuation[n] < 1.0 and not self.touching(n):
+                    a = self.actuation[n]
+                    self._close_step(n, a, min(1.0, a + self.finger_step))
+                    if self.actuation[n] == a:
+                        break
+            corrected, in_contact = self._regulate(u, push_in=keep_palm_contact)
+            if self.clearance(reach=self.skin)[1] < 0.0:
+                return Outcome(
+                    "table", f"move stopped at step {i} of {steps}: gripper at the table"
+                )
+            lost += not in_contact
+            yield (
+                max(tl / steps / self.linear_speed, abs(angle) / steps / self.angular_speed)
+                + corrected / self.linear_speed
+            )
+        return Outcome("lost-contact" if lost else "ok")
+
+    def _regulate(
+        self, u: np.ndarray | None, iterations: int = 30, push_in: bool = True
+    ) -> tuple[float, bool]:
+        """Correct the palm along its normal so the deepest contact is in the skin band.
+
+        Returns the distance moved (m) and whether the step ends in contact.
+        """
+        n = self.palm_pose()[:3, 2]
+        push = push_in
+        if u is not None and np.linalg.norm(n - (n @ u) * u) < 0.5:
+            push = False  # retracting along the normal: that axis is position-controlled
+        half = self.skin / 2
+        start = self.palm_pose()
+        moved = 0.0
+        pushed = 0.0
+        backed = 0.0
+        for _ in range(iterations):
+            obj, table = self.clearance(reach=self.max_push)
+            if 0.0 <= obj < self.skin:
+                return moved, True
+            if obj < 0.0:
+                if backed >= self.max_push - 1e-12:
+                    break  # backing off does not free it (a finger caught elsewhere)
+                s = obj - half  # back off: moving by |s| raises the clearance by at most |s|
+                backed -= s
+            else:
+                if not push or pushed >= self.max_push - 1e-12:
+                    break
+                s = min(obj - half, self.max_push - pushed, table - half)
+                if s <= 0:
+                    break
+                pushed += s
+            if self.step_palm(_shifted(self.palm_pose(), s * n)) is not None:
+                break
+            moved += abs(s)
+        obj, _ = self.clearance(reach=self.skin)
+        if obj >= self.skin and pushed > 0:
+            # nothing to push against within max_push: give the push back
+            if self.step_palm(start) is None:
+                moved += pushed
+        return moved, obj < self.skin
