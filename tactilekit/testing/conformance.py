@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -37,31 +38,74 @@ def _rigid(T: np.ndarray, what: str) -> None:
     assert np.allclose(T[3], [0, 0, 0, 1]), f"{what} last row must be 0 0 0 1"
 
 
-def _check_palm(gripper: Gripper, root: str) -> None:
-    """A tactile palm faces along palm z and carries the palm frame's origin."""
+def _pose(pos, orn) -> np.ndarray:
+    import pybullet as p
+
+    T = np.eye(4)
+    T[:3, :3] = np.reshape(p.getMatrixFromQuaternion(orn), (3, 3))
+    T[:3, 3] = pos
+    return T
+
+
+def _open_link_frames(gripper: Gripper, body: int, client: int) -> dict[str, np.ndarray]:
+    """(4, 4) pose of every link in the root link's frame with every finger group open."""
+    import pybullet as p
+
+    index = {}
+    for i in range(p.getNumJoints(body, physicsClientId=client)):
+        info = p.getJointInfo(body, i, physicsClientId=client)
+        index[info[1].decode()] = (i, info[12].decode())
+    for g in gripper.finger_groups():
+        for j, q in zip(g.joints, g.open_q, strict=False):
+            if j in index:
+                p.resetJointState(body, index[j][0], q, physicsClientId=client)
+    # pybullet reports a base at its inertial frame: undo the inertial offset
+    com = _pose(*p.getBasePositionAndOrientation(body, physicsClientId=client))
+    inertial = _pose(*p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5])
+    to_root = np.linalg.inv(com @ np.linalg.inv(inertial))
+    root = p.getBodyInfo(body, physicsClientId=client)[0].decode()
+    frames = {root: np.eye(4)}
+    for i, link in index.values():
+        st = p.getLinkState(body, i, computeForwardKinematics=True, physicsClientId=client)
+        frames[link] = to_root @ _pose(st[4], st[5])
+    return frames
+
+
+def _check_palm(gripper: Gripper, frames: dict[str, np.ndarray]) -> None:
+    """A tactile palm faces along palm z, around the palm frame's origin and on its plane."""
     tax = gripper.taxels()
     P = np.asarray(gripper.palm_frame(), dtype=float)
-    # taxels live in their link's frame, and palm_frame() is in the root link's frame
-    on_root = np.asarray(tax.links) == root
-    local_n = np.asarray(tax.normals, float)[on_root] @ P[:3, :3]
-    local_p = (np.asarray(tax.positions, float)[on_root] - P[:3, 3]) @ P[:3, :3]
-    facing = local_n[:, 2] > np.cos(np.deg2rad(25.0))
-    assert facing.any(), (
-        "a gripper with the 'palm' capability needs taxels on its root link "
-        f"{root!r} whose normals point along palm_frame() z (the palm normal)"
+    pos, nrm = np.array(tax.positions, float), np.array(tax.normals, float)
+    links = np.asarray(tax.links)
+    for link in set(links):
+        k = links == link
+        T = np.linalg.inv(P) @ frames[link]  # link -> palm frame, hand open
+        pos[k] = pos[k] @ T[:3, :3].T + T[:3, 3]
+        nrm[k] = nrm[k] @ T[:3, :3].T
+    # the palm array: taxels facing along palm z within 3 cm of the origin across z
+    near = (nrm[:, 2] > np.cos(np.deg2rad(25.0))) & (np.linalg.norm(pos[:, :2], axis=1) < 0.03)
+    assert near.any(), (
+        "a gripper with the 'palm' capability needs tactile taxels around palm_frame()'s "
+        "origin (within 3 cm) whose normals point along its z (the palm normal), hand open"
     )
-    gap = float(np.median(local_p[facing, 2]))
-    assert abs(gap) < 2e-3, (
-        "palm_frame()'s origin must lie on the palm's tactile face (the standoff is "
-        f"measured from it); the palm taxels sit {gap * 1e3:.1f} mm from its z = 0 plane"
-    )
+    gap = float(np.median(pos[near, 2]))
+    if abs(gap) >= 2e-3:
+        # origin placement was undocumented before plugin API 1.x: warn for one version
+        warnings.warn(
+            "palm_frame()'s origin must lie on the palm's tactile face (the standoff is "
+            f"measured from it); the palm taxels sit {gap * 1e3:.1f} mm from its z = 0 "
+            "plane (check_gripper fails on this from plugin API 2.0)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
 
 
 def check_gripper(gripper: Gripper) -> None:
     """The URDF loads in pybullet, finger groups and taxels refer to its joints and links,
     frames are rigid, right-handed transforms, taxel normals are unit vectors, and a
-    gripper with a tactile palm (capability ``palm``) follows the palm-frame rule: palm
-    taxels on the root link face along palm z and the origin lies on their face."""
+    gripper with a tactile palm (capability ``palm``) follows the palm-frame rule: with
+    the hand open, taxels around the palm origin face along palm z, and the origin lies
+    on their face (a ``DeprecationWarning`` until plugin API 2.0, then a failure)."""
     import pybullet as p
 
     assert isinstance(gripper, Gripper), "a gripper must subclass tactilekit.interfaces.Gripper"
@@ -80,12 +124,12 @@ def check_gripper(gripper: Gripper) -> None:
                 body = p.loadURDF(path, useFixedBase=True, physicsClientId=client)
             except p.error as exc:
                 raise AssertionError(f"urdf() does not load in pybullet: {exc}") from None
-        root = p.getBodyInfo(body, physicsClientId=client)[0].decode()
-        joints, links = {}, {root}
+        joints, links = {}, {p.getBodyInfo(body, physicsClientId=client)[0].decode()}
         for i in range(p.getNumJoints(body, physicsClientId=client)):
             info = p.getJointInfo(body, i, physicsClientId=client)
             joints[info[1].decode()] = (info[8], info[9])
             links.add(info[12].decode())
+        frames = _open_link_frames(gripper, body, client)
     finally:
         p.disconnect(client)
 
@@ -115,7 +159,7 @@ def check_gripper(gripper: Gripper) -> None:
         "sensor_ids must index sensor_names"
     )
     if "palm" in gripper.capabilities:
-        _check_palm(gripper, root)
+        _check_palm(gripper, frames)
 
 
 def sphere_patch_cloud(
