@@ -84,15 +84,15 @@ def test_modes_that_need_a_palm_or_curling_refuse_it(jaw):
     assert not any(g.curls for g in jaw.finger_groups())  # no "curl", no curling group
     with pytest.raises(InputError, match="palm"):
         Rolling().check(jaw)
-    # And whatever modes are installed agree with the capabilities.
+    # And whatever modes are installed refuse it when it lacks what they require (a
+    # mode may refuse more: adaptive refuses a gripper that can do none of its modes).
     registry = load_registry()
     for name in registry.names("contact_mode"):
         mode = registry.create("contact_mode", name)
-        if mode.requires <= jaw.capabilities:
-            mode.check(jaw)
-        else:
+        if not mode.requires <= jaw.capabilities:
             with pytest.raises(InputError):
                 mode.check(jaw)
+    registry.create("contact_mode", "grasp-release").check(jaw)  # needs fingers only
 
 
 def test_built_once(jaw):
