@@ -25,6 +25,8 @@ hand's fingers) up.
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -55,6 +57,19 @@ __all__ = [
 FACING_VERTICAL_COS = 0.9
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+# Matrices given to this module are rotations already (FK, pybullet, our own builders);
+# scipy >= 1.15 otherwise re-orthonormalises each with an SVD first, which made one
+# matrix -> quaternion 90 us instead of 24 (the simulator converts every step).
+_VALID = (
+    {"assume_valid": True}
+    if "assume_valid" in inspect.signature(Rotation.from_matrix).parameters
+    else {}
+)
+
+
+def _from_matrix(R: np.ndarray) -> Rotation:
+    return Rotation.from_matrix(R, **_VALID)
 
 
 def _batch_rot(fn, arr: np.ndarray, tail: int) -> np.ndarray:
@@ -132,7 +147,7 @@ def matrix_to_quat(R: ArrayLike) -> NDArray:
     The sign is scipy's canonical one (w >= 0).
     """
     R = np.asarray(R, np.float64)
-    q = _batch_rot(lambda a: Rotation.from_matrix(a).as_quat(), R, 2)
+    q = _batch_rot(lambda a: _from_matrix(a).as_quat(), R, 2)
     # scipy >= 1.11 has as_quat(canonical=True); this keeps scipy 1.10 working
     return np.where(q[..., 3:] < 0, -q, q)
 
@@ -151,7 +166,7 @@ def rotvec_to_matrix(rotvec: ArrayLike) -> NDArray:
 def rotation_log(R: ArrayLike) -> NDArray:
     """Rotation vectors ``(..., 3)`` (unit axis times angle in [0, pi]) of ``R : (..., 3, 3)``."""
     R = np.asarray(R, np.float64)
-    return _batch_rot(lambda a: Rotation.from_matrix(a).as_rotvec(), R, 2)
+    return _batch_rot(lambda a: _from_matrix(a).as_rotvec(), R, 2)
 
 
 def _unit_axis(axis: str | ArrayLike) -> NDArray:
@@ -200,7 +215,7 @@ def rpy_to_matrix(rpy: ArrayLike) -> NDArray:
 def matrix_to_rpy(R: ArrayLike) -> NDArray:
     """URDF roll, pitch, yaw ``(..., 3)`` rad of ``R : (..., 3, 3)`` (inverse of rpy_to_matrix)."""
     R = np.asarray(R, np.float64)
-    return _batch_rot(lambda x: Rotation.from_matrix(x).as_euler("xyz"), R, 2)
+    return _batch_rot(lambda x: _from_matrix(x).as_euler("xyz"), R, 2)
 
 
 def random_rotations(rng: np.random.Generator, n: int | None = None) -> NDArray:

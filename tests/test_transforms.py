@@ -50,6 +50,10 @@ def test_quaternions_match_scipy_and_pybullet_order(rng):
     assert np.allclose(q90, [0, 0, np.sqrt(0.5), np.sqrt(0.5)])
     # leading batch shapes pass through
     assert tf.quat_to_matrix(q.reshape(2, 3, 4)).shape == (2, 3, 3, 3)
+    # a matrix that went through float32 (pybullet, torch) still gives a unit quaternion
+    q32 = tf.matrix_to_quat(R.astype(np.float32))
+    assert np.allclose(np.linalg.norm(q32, axis=1), 1.0)
+    assert np.allclose(np.abs(np.sum(q32 * q, axis=1)), 1.0, atol=1e-6)
     T = tf.pose_from_quat([1.0, 2.0, 3.0], q[0])
     assert np.allclose(T[:3, :3], R[0]) and np.allclose(T[:3, 3], [1, 2, 3])
 
