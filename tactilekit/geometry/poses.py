@@ -1,6 +1,6 @@
 """4x4 homogeneous poses for the geometry code: a validating check and degree-based
-constructors. The maths lives in :mod:`tactilekit.transforms`; ``transform_points`` and
-``quat_to_matrix`` are re-exported from there for existing importers.
+constructors. The maths lives in :mod:`tactilekit.transforms`; ``transform_points`` is
+re-exported from there (``tactilekit.geometry`` has always offered it).
 """
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tactilekit.errors import InputError
-from tactilekit.transforms import axis_rotation, make_pose, quat_to_matrix, transform_points
+from tactilekit.transforms import axis_rotation, make_pose, transform_points
 
-__all__ = ["check_pose", "quat_to_matrix", "rotation", "transform_points", "translation"]
+__all__ = ["check_pose", "rotation", "transform_points", "translation"]
 
 
 def check_pose(pose: ArrayLike | None, what: str = "pose") -> NDArray:
