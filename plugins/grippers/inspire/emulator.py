@@ -99,7 +99,7 @@ class HandEmulator:
         Modbus unit id it answers to (the hand's default is 1).
     full_range_time : float
         Seconds to cross the whole angle range (1000 units) at speed 1000. Ours: the
-        manual's figure is not in the facts; 0.5 s is the order of the real hand's.
+        facts give no figure (docs/hardware.md lists it as unverified).
     sensor_order : list of str, optional
         The layout's array names in layout order, for :meth:`set_taxels`; the
         simulated hand's by default.
