@@ -257,3 +257,31 @@ def test_timeout_names_the_register_and_recovers(hand, emu):
     assert "no reply" in msg and "3000" in msg and "FINGERONE_TIP_TOUCH" in msg
     emu.delay = 0.0
     assert hand.status().shape == (6,)  # a fresh connection after the timeout
+
+
+def test_rtu_framing_round_trip(gripper):
+    """RS-485's RTU frames (CRC, unit id) over a socket: pyserial's socket:// URL."""
+    pytest.importorskip("serial", reason="Modbus RTU needs pyserial")
+    with HandEmulator(framer="rtu", full_range_time=0.1) as emu:
+        url = f"socket://127.0.0.1:{emu.port}"
+        with InspireHandDriver(serial_port=url, timeout=1.0, retries=0, gripper=gripper) as h:
+            assert "RTU" in h.where
+            h.set_angles([0, 1000, 1000, 1000, 1000, 500])
+            assert _wait_for(lambda: h.status().tolist() == [2] * 6)
+            assert np.abs(h.angles() - [0, 1000, 1000, 1000, 1000, 500]).max() <= 1
+            emu.fail(1606, 6)
+            with pytest.raises(ExecutionError, match=r"ERROR\).*exception 6 \(device busy\)"):
+                h.errors()
+
+
+def test_first_run_tool_prints_state_and_each_array(emu, capsys):
+    from tactilekit_plugins.grippers.inspire.driver import main
+
+    hw = np.zeros(R.TAXEL_COUNT, np.uint16)
+    hw[(R.register("PALM_TOUCH").address - R.TAXEL_START) // 2 + 8] = 3000  # hw (1, 0)
+    emu.set_taxels(hw, order="hardware")
+    assert main(["127.0.0.1", "--port", str(emu.port)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("angles [1000, 1000")
+    arrays = [line.split() for line in out[2:]]
+    assert len(arrays) == 17 and arrays[-1] == ["palm", "max", "3000", "at", "taxel", "1"]

@@ -46,6 +46,7 @@ from . import registers as R
 
 try:
     from pymodbus.constants import ExcCodes
+    from pymodbus.framer import FramerType
     from pymodbus.server import ModbusTcpServer
     from pymodbus.simulator import DataType, SimData, SimDevice
 except ImportError as exc:  # pragma: no cover - the 'hardware' extra is missing
@@ -103,6 +104,10 @@ class HandEmulator:
     sensor_order : list of str, optional
         The layout's array names in layout order, for :meth:`set_taxels`; the
         simulated hand's by default.
+    framer : str
+        ``"socket"`` for Modbus TCP; ``"rtu"`` for RTU frames over the TCP socket, which
+        a driver reaches as ``serial_port="socket://host:port"`` (pyserial's URL): the
+        RS-485 framing without a serial line.
     """
 
     def __init__(
@@ -112,7 +117,11 @@ class HandEmulator:
         device_id: int = 1,
         full_range_time: float = 0.5,
         sensor_order: list[str] | None = None,
+        framer: str = "socket",
     ):
+        if framer not in ("socket", "rtu"):
+            raise InputError(f"framer must be 'socket' (Modbus TCP) or 'rtu', not {framer!r}")
+        self.framer = framer
         self.host = host
         self.port = int(port)
         self.device_id = int(device_id)
@@ -167,7 +176,9 @@ class HandEmulator:
                 ),
                 action=self._action,
             )
-            self._server = ModbusTcpServer(device, address=(self.host, self.port))
+            self._server = ModbusTcpServer(
+                device, framer=FramerType(self.framer), address=(self.host, self.port)
+            )
             await self._server.serve_forever(background=True)
             sockets = getattr(self._server.transport, "sockets", None)
             if sockets:
