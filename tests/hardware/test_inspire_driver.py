@@ -285,3 +285,18 @@ def test_first_run_tool_prints_state_and_each_array(emu, capsys):
     assert out[0].startswith("angles [1000, 1000")
     arrays = [line.split() for line in out[2:]]
     assert len(arrays) == 17 and arrays[-1] == ["palm", "max", "3000", "at", "taxel", "1"]
+
+
+def test_first_run_tool_fails_with_one_line_and_exit_1(emu):
+    """Run as a user runs it: a hand that stops answering is one line on stderr (no
+    pymodbus log dump, no traceback) and exit code 1."""
+    import subprocess
+    import sys
+
+    emu.delay = 1.0
+    cmd = [sys.executable, "-m", "tactilekit_plugins.grippers.inspire.driver", "127.0.0.1"]
+    cmd += ["--port", str(emu.port), "--timeout", "0.2"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    lines = [x for x in res.stderr.splitlines() if not x.startswith("pybullet build time")]
+    assert res.returncode == 1, res.stderr
+    assert len(lines) == 1 and "no reply" in lines[0] and f":{emu.port}" in lines[0], lines

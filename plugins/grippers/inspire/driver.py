@@ -16,6 +16,8 @@ Tested against :mod:`.emulator` only (``docs/hardware.md`` says what that covers
 
 from __future__ import annotations
 
+import logging
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -23,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from tactilekit.errors import ExecutionError, InputError
+from tactilekit.errors import ExecutionError, InputError, TactilekitError
 from tactilekit.interfaces import TaxelLayout
 from tactilekit.types import TactileFrame
 
@@ -58,6 +60,12 @@ def _pymodbus() -> Any:
         raise InputError(
             "the Inspire hand driver needs pymodbus: pip install 'tactilekit[hardware]'"
         ) from exc
+    # pymodbus logs every failed request (with hex dumps) before the driver turns it
+    # into one error line; without a handler of the user's, Python would print those
+    # logs to stderr. They still reach any handler the user configures.
+    logger = logging.getLogger("pymodbus")
+    if not any(isinstance(h, logging.NullHandler) for h in logger.handlers):
+        logger.addHandler(logging.NullHandler())
     return pymodbus
 
 
@@ -473,12 +481,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--device-id", type=int, default=DEFAULT_DEVICE_ID)
     ap.add_argument("--serial", default=None, help="RS-485 device: use Modbus RTU")
     ap.add_argument("--watch", type=float, default=0.0, help="repeat for this many seconds")
+    ap.add_argument("--timeout", type=float, default=1.0, help="per request, s")
     args = ap.parse_args(argv)
-    hand = InspireHandDriver(
-        args.host, args.port, device_id=args.device_id, serial_port=args.serial
-    )
+    try:
+        hand = InspireHandDriver(
+            args.host,
+            args.port,
+            device_id=args.device_id,
+            serial_port=args.serial,
+            timeout=args.timeout,
+        )
+        return _report(hand, args.watch)
+    except TactilekitError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+def _report(hand: InspireHandDriver, watch: float) -> int:
     names = hand.layout.sensor_names
-    end = time.monotonic() + args.watch
+    end = time.monotonic() + watch
     with hand:
         while True:
             s = hand.state()
