@@ -229,6 +229,16 @@ def test_nothing_listening_is_one_line_naming_the_address():
     assert f"127.0.0.1:{port}" in msg and "\n" not in msg
 
 
+def test_unroutable_address_fails_within_the_timeout():
+    # 192.0.2.1 is TEST-NET-1: nothing answers (a timeout, or "unreachable" at once
+    # where there is no route); either way one line within about the timeout
+    hand = InspireHandDriver("192.0.2.1", 6000, timeout=0.3, retries=0)
+    t0 = time.monotonic()
+    with pytest.raises(ExecutionError, match=r"cannot reach the Inspire hand at 192\.0\.2\.1:6000"):
+        hand.connect()
+    assert time.monotonic() - t0 < 2.0
+
+
 def test_exception_response_names_the_register(hand, emu):
     emu.fail(1546, 4)
     with pytest.raises(ExecutionError) as err:
