@@ -38,8 +38,11 @@ DEFAULT_TABLE_CENTRE = (0.4, 0.0)
 TABLE_THICKNESS = 0.05
 #: Radius of the post an object can stand on (``pedestal``), m.
 POST_RADIUS = 0.008
-#: pybullet flags of every gripper URDF load: exact (implicit) cylinders.
-GRIPPER_URDF_FLAGS = 0
+#: pybullet flags of every gripper URDF load. Without URDF_USE_IMPLICIT_CYLINDER pybullet
+#: turns URDF cylinders into convex hulls that, margin 0 or not, stand about 1 mm
+#: proud of the true surface: the RH56 fingertip taxels were 0.96-1.0 mm inside their
+#: own link, which touched the object before they could (measured, issue 10).
+GRIPPER_URDF_FLAGS = p.URDF_USE_IMPLICIT_CYLINDER
 
 
 def load_gripper(gripper: Gripper, client: int, directory: str | Path) -> int:

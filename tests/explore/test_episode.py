@@ -38,7 +38,9 @@ def test_floating_episode_gathers_and_improves(tmp_path):
 def test_arm_episode_plans_and_executes(tmp_path):
     res, summary = run_episode(
         EpisodeSpec(object="ball-small", mode="rolling", completer="gpis", planner="ompl"),
-        ExploreConfig(max_interactions=2, **FAST),
+        # 0.5 s per query timed out four times in a row on 2 loaded cores: room, so the
+        # test asks whether the episode plans, not how busy the machine is
+        ExploreConfig(max_interactions=2, **{**FAST, "planner_time": 5.0}),
     )
     first, second = res.interactions
     assert first["contacts"] > 0

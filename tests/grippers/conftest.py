@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import tempfile
 
 import numpy as np
@@ -10,6 +9,7 @@ import pybullet as p
 import pytest
 
 from tactilekit.interfaces import Gripper
+from tactilekit.sim import load_gripper
 
 PROBE_RADIUS = 1e-4  # m: small against every tolerance below, large enough for GJK
 
@@ -19,15 +19,9 @@ class Loaded:
 
     def __init__(self, gripper: Gripper, client: int):
         self.gripper, self.c = gripper, client
+        # the simulator's own loader, so these tests check the geometry it touches with
         with tempfile.TemporaryDirectory() as tmp:
-            path = os.path.join(tmp, "g.urdf")
-            with open(path, "w") as f:
-                f.write(gripper.urdf())
-            # Without URDF_USE_IMPLICIT_CYLINDER pybullet turns cylinders into convex
-            # hulls with a 1 mm margin, which would shift the fingertip surfaces.
-            self.body = p.loadURDF(
-                path, useFixedBase=True, flags=p.URDF_USE_IMPLICIT_CYLINDER, physicsClientId=client
-            )
+            self.body = load_gripper(gripper, client, tmp)
         self.joint = {}
         self.link = {p.getBodyInfo(self.body, physicsClientId=client)[0].decode(): -1}
         self.info = {}

@@ -1,8 +1,12 @@
 """The simulator's behaviour, pinned: seeded touches and a seeded floating-hand episode
 give the contacts recorded in ``data/behaviour.npz``.
 
-The fixture was recorded with the simulator as it was before it was split by concern
-(issue 10), so a refactoring that changes what the robot touches fails here. The episode
+The fixture was first recorded with the simulator as it was before it was split by
+concern (issue 10); the split reproduced it (touches within 3e-12 m, the episode within
+2e-8 m). It was then regenerated once, deliberately, when the gripper loader switched to
+exact cylinders (``URDF_USE_IMPLICIT_CYLINDER``): fingertip taxels feel more (ball-small
+grazing 525 -> 662 contacts). A refactoring that changes what the robot touches fails
+here. The episode
 uses the GPIS completer, whose belief moves smoothly with its input: the superquadric
 fit turns a last-bit change in a contact into a 1e-5 change of the belief. Regenerate it only for a
 deliberate change of behaviour, and say so in the commit::

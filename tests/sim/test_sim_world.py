@@ -120,3 +120,36 @@ def test_is_valid_checks_joint_limits_and_self_collision(arm_world):
     assert not valid.any()
     with pytest.raises(InputError):
         is_valid(w, np.zeros((3, 5)))
+
+
+def test_the_gripper_loader_gives_fingertip_surfaces_where_the_taxels_are(tmp_path):
+    # URDF cylinders as pybullet loads them by default are convex hulls standing about
+    # 1 mm proud of the true surface: the fingertip link then met the object before its
+    # taxels could, and the gripper tests (exact cylinders) checked another geometry.
+    from tactilekit.plugins import create
+    from tactilekit.sim import load_gripper
+
+    gripper = create("gripper", "inspire")
+    tax = gripper.taxels()
+    c = p.connect(p.DIRECT)
+    try:
+        body = load_gripper(gripper, c, tmp_path)
+        links = {p.getJointInfo(body, j, physicsClientId=c)[12].decode(): j for j in range(
+            p.getNumJoints(body, physicsClientId=c))}  # fmt: skip
+        probe = p.createMultiBody(
+            0, p.createCollisionShape(p.GEOM_SPHERE, radius=1e-4, physicsClientId=c),
+            physicsClientId=c,
+        )  # fmt: skip
+        gaps = []
+        for i in np.flatnonzero(["tip" in tax.sensor_names[s] for s in tax.sensor_ids]):
+            link = links[tax.links[i]]
+            s = p.getLinkState(body, link, computeForwardKinematics=1, physicsClientId=c)
+            R = np.reshape(p.getMatrixFromQuaternion(s[5]), (3, 3))
+            out = R @ tax.positions[i] + s[4] + 2e-3 * (R @ tax.normals[i])
+            p.resetBasePositionAndOrientation(probe, out.tolist(), [0, 0, 0, 1], physicsClientId=c)
+            pts = p.getClosestPoints(probe, body, 0.01, linkIndexB=link, physicsClientId=c)
+            gaps.append(min(pt[8] for pt in pts) + 1e-4 - 2e-3)  # taxel to link surface
+    finally:
+        p.disconnect(c)
+    assert len(gaps) > 40
+    assert np.abs(gaps).max() < 2e-4  # on the surface (about -1 mm with hull cylinders)
