@@ -194,12 +194,12 @@ def main() -> None:
                 rng = np.random.default_rng(0)
                 Q = UR5E_HOME + rng.uniform(-1.0, 1.0, (args.valid_batch, 6))
                 t = time.perf_counter()
-                v = w.is_valid(Q)
+                v = r.arm.is_valid(Q)
                 dt = time.perf_counter() - t
                 out["is_valid_per_s"] = args.valid_batch / dt
                 out["is_valid_fraction_valid"] = float(v.mean())
 
-                kin = w.kin
+                kin = r.arm.kinematics
                 for k in args.ik_batch:
                     targets = kin.palm_fk(UR5E_HOME + rng.uniform(-0.8, 0.8, (k, 6)))
                     t = time.perf_counter()

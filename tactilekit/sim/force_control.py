@@ -86,21 +86,10 @@ class ForceControl:
     ----------
     world : World
     sensor : TaxelSensor
-    skin_depth : float
-        Contact band, m.
-    linear_step, angular_step : float
-        Largest step of a controlled palm motion, m and rad.
-    finger_step : float
-        Actuator increment while closing or opening (0..1 range).
-    linear_speed, angular_speed, finger_speed : float
-        Speeds that time the steps: m/s, rad/s, actuator range per s.
-    max_jump : float
-        Longest single step of an approach in free space, m.
-    max_push : float
-        How far the palm controller pushes in along the palm normal, per step, to find
-        lost contact before it gives up, m.
-    check_arm_collisions : bool
-        Stop a motion when the arm would hit the table, the object or itself.
+    skin_depth, linear_step, angular_step, finger_step, linear_speed, angular_speed, \
+    finger_speed, max_jump, max_push, check_arm_collisions
+        The motion parameters :class:`~tactilekit.sim.robot.SimRobot` documents and
+        passes on (m, rad, s).
 
     Attributes
     ----------
