@@ -188,3 +188,43 @@ def test_an_arm_stuck_in_the_object_is_jogged_free():
         assert np.abs(arm.joint_positions() - q[0]).max() <= 0.4  # a jog, not a new pose
     finally:
         robot.close()
+
+
+class _ContractOnly:
+    """A robot (or arm) that answers only what its contract in tactilekit.interfaces
+    declares: an explorer reaching past it (``robot.world``, ``world.kin``) fails."""
+
+    def __init__(self, target, contract):
+        self._target = target
+        self._names = {n for n in dir(contract) if not n.startswith("_")}
+        self._names |= set(contract.__annotations__)
+
+    def __getattr__(self, name):
+        if name not in self._names:
+            raise AttributeError(f"{name!r} is not part of the contract")
+        value = getattr(self._target, name)
+        if name == "arm" and value is not None:
+            from tactilekit.interfaces import Arm
+
+            return _ContractOnly(value, Arm)
+        return value
+
+
+def test_the_explorer_needs_nothing_beyond_the_robot_contract():
+    from tactilekit.explore.episode import Explorer, start_pose_for_trial
+    from tactilekit.geometry.catalogue import load_object
+    from tactilekit.interfaces import Robot
+    from tactilekit.plugins import create
+    from tactilekit.sim.scene import make_robot
+
+    sim = make_robot(load_object("ball-small"), create("gripper", "inspire"), arm=True)
+    with sim:
+        mode = create("contact_mode", "rolling")
+        ex = Explorer(
+            _ContractOnly(sim, Robot), create("completer", "gpis"), create("planner", "linear"),
+            {mode.name: mode}, mode.name, ExploreConfig(max_interactions=2, **FAST),
+            np.random.default_rng(0),
+        )  # fmt: skip
+        res = ex.run(start_pose_for_trial(sim.shape, 0))
+    assert res.n_interactions == 2, res.stop_reason
+    assert res.interactions[1]["planned"] >= 1 and res.interactions[1]["contacts"] > 0
