@@ -25,7 +25,7 @@ from ..types import TactileCloud, TactileFrame, Trajectory
 from . import collision
 from .force_control import ForceControl, Motion, Outcome
 from .sensing import SATURATION_DEPTH, SKIN_DEPTH, TaxelSensor
-from .world import World
+from .world import World, _moved
 
 log = logging.getLogger(__name__)
 
@@ -262,6 +262,21 @@ class SimRobot(Robot):
     def close(self) -> None:
         """Close the world (its pybullet client and temporary files); idempotent."""
         self.world.close()
+
+    def is_valid(self, q: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Deprecated: ``robot.arm.is_valid(q, margin=margin)``."""
+        _moved("SimRobot.is_valid", "robot.arm.is_valid")
+        return self._need_arm().is_valid(q, margin=margin)
+
+    def valid_ik(self, T: np.ndarray) -> np.ndarray:
+        """Deprecated: ``robot.arm.valid_ik(T)``."""
+        _moved("SimRobot.valid_ik", "robot.arm.valid_ik")
+        return self._need_arm().valid_ik(T)
+
+    def _need_arm(self) -> SimArm:
+        if self.arm is None:
+            raise InputError("this robot's gripper is floating; it has no arm")
+        return self.arm
 
     # -- recording ---------------------------------------------------------------------
     def _begin(self) -> None:

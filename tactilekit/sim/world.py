@@ -18,6 +18,7 @@ comes from :mod:`.objects`, the arm's from :mod:`.arm`.
 from __future__ import annotations
 
 import tempfile
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from ..errors import ExecutionError, InputError
 from ..interfaces import Gripper
 from ..transforms import matrix_to_quat, pose_from_quat
 from ._pb import p, quiet_stdout
-from .objects import object_body, place
+from .objects import object_body, place, primitive_of  # noqa: F401  (old import path)
 
 #: Default object position on the table (x, y), m: in front of the robot, well in reach.
 DEFAULT_OBJECT_XY = (0.5, 0.0)
@@ -84,6 +85,14 @@ def load_gripper(gripper: Gripper, client: int, directory: str | Path) -> int:
     for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
         p.changeDynamics(body, link, collisionMargin=0.0, physicsClientId=client)
     return body
+
+
+def _moved(old: str, new: str) -> None:
+    warnings.warn(
+        f"{old} is deprecated and goes in the next version; use {new}",
+        DeprecationWarning,
+        stacklevel=3,
+    )
 
 
 class World:
@@ -338,6 +347,36 @@ class World:
     def arm_q(self) -> np.ndarray | None:
         """(6,) float64 arm joints, rad, or None in floating mode."""
         return None if self.arm is None else self.arm.q.copy()
+
+    # -- moved to collision.py and SimArm (kept one version, deprecated) -----------------
+    def hand_distances(self, body: int, max_distance: float) -> dict[int, float]:
+        """Deprecated: :func:`tactilekit.sim.collision.hand_distances`."""
+        from . import collision
+
+        _moved("World.hand_distances", "tactilekit.sim.collision.hand_distances(world, ...)")
+        return collision.hand_distances(self, body, max_distance)
+
+    def collisions(self, margin: float = 0.0, hand_object: bool = True) -> list[str]:
+        """Deprecated: :func:`tactilekit.sim.collision.collisions`."""
+        from . import collision
+
+        _moved("World.collisions", "tactilekit.sim.collision.collisions(world, ...)")
+        return collision.collisions(self, margin, hand_object)
+
+    def is_valid(self, q: np.ndarray, margin: float = 0.0, hand_object: bool = True) -> np.ndarray:
+        """Deprecated: :func:`tactilekit.sim.collision.is_valid` (or ``robot.arm.is_valid``)."""
+        from . import collision
+
+        _moved("World.is_valid", "robot.arm.is_valid(q) or tactilekit.sim.collision.is_valid")
+        return collision.is_valid(self, q, margin, hand_object)
+
+    @property
+    def kin(self) -> Any:
+        """Deprecated: ``robot.arm.kinematics`` (an ArmKinematics for this gripper)."""
+        from ..kinematics import ArmKinematics
+
+        _moved("World.kin", "robot.arm.kinematics or ArmKinematics.for_gripper(gripper)")
+        return None if self.arm is None else ArmKinematics.for_gripper(self.gripper)
 
     # -- lifetime ------------------------------------------------------------------------
     def close(self) -> None:

@@ -153,3 +153,21 @@ def test_the_gripper_loader_gives_fingertip_surfaces_where_the_taxels_are(tmp_pa
         p.disconnect(c)
     assert len(gaps) > 40
     assert np.abs(gaps).max() < 2e-4  # on the surface (about -1 mm with hull cylinders)
+
+
+def test_the_moved_world_calls_still_answer_for_one_version(arm_world, pincer):
+    from tactilekit.sim import SimRobot
+
+    w = arm_world
+    w.set_arm(UR5E_HOME)
+    Q = np.vstack([UR5E_HOME, UR5E_HOME + np.array([0.0, 0.0, 3.5, 0.0, 0.0, 0.0])])
+    with pytest.deprecated_call():
+        assert w.is_valid(Q).tolist() == is_valid(w, Q).tolist() == [True, False]
+    with pytest.deprecated_call():
+        assert w.collisions() == collisions(w)
+    with pytest.deprecated_call():
+        np.testing.assert_allclose(
+            w.kin.palm_fk(UR5E_HOME), SimRobot(w).arm.kinematics.palm_fk(UR5E_HOME)
+        )
+    with pytest.deprecated_call():
+        assert SimRobot(w).is_valid(Q).tolist() == [True, False]
