@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +79,20 @@ class Candidates:
 def information_gain(d_min: np.ndarray, sigma: float) -> np.ndarray:
     """IG = d_min^2 / (2 sigma^2) = -log exp(-d_min^2 / (2 sigma^2)) (eqs. 6-7)."""
     return np.asarray(d_min) ** 2 / (2.0 * sigma**2)
+
+
+def palm_poses(
+    targets: np.ndarray, normals: np.ndarray, yaw: np.ndarray, standoff: float
+) -> np.ndarray:
+    """Deprecated: :func:`tactilekit.transforms.facing_frame` (its yaw is this one's
+    minus pi/2). Palm frames (k, 4, 4) facing ``targets`` against ``normals``."""
+    warnings.warn(
+        "palm_poses is deprecated and goes in the next version; use "
+        "tactilekit.transforms.facing_frame(targets, normals, yaw - pi / 2, standoff)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return facing_frame(targets, normals, np.asarray(yaw) - np.pi / 2, standoff)
 
 
 def sample_candidates(

@@ -80,3 +80,20 @@ def test_no_measurement():
     pts, nrm = sphere(100)
     with pytest.raises(InputError):
         sample_candidates(Belief(pts, nrm), np.zeros((0, 3)), np.random.default_rng(0))
+
+
+def test_the_old_palm_poses_still_answer_for_one_version():
+    from tactilekit.explore.candidates import palm_poses
+
+    pts, nrm = sphere(20)
+    yaw = np.linspace(-3, 3, 20)
+    with pytest.deprecated_call():
+        T = palm_poses(pts, nrm, yaw, 0.05)
+    # the old convention: yaw 0 put palm x along reference x normal
+    ref = np.where(np.abs(nrm[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    x0 = np.cross(ref, -nrm)
+    x0 /= np.linalg.norm(x0, axis=1, keepdims=True)
+    y0 = np.cross(-nrm, x0)
+    x = np.cos(yaw)[:, None] * x0 + np.sin(yaw)[:, None] * y0
+    np.testing.assert_allclose(T[:, :3, 0], x, atol=1e-12)
+    np.testing.assert_allclose(T[:, :3, 3], pts + 0.05 * nrm, atol=1e-12)
