@@ -1,4 +1,4 @@
-"""The abstract classes a plugin implements, and the Robot a contact mode drives.
+"""The abstract classes a plugin implements, and the Robot (and its Arm) the loop drives.
 
 A plugin registers a *class* (or a factory returning an instance) for one of the four
 kinds; the registry refuses a class that is not a subclass of the kind's interface or
