@@ -158,80 +158,56 @@ class World:
             raise InputError(
                 f"mesh_collision must be auto, hull, vhacd or concave, got {mesh_collision!r}"
             )
+        if pedestal < 0:
+            raise InputError(f"pedestal height must be >= 0, got {pedestal}")
         self.gripper = gripper
-        self.client = p.connect(p.DIRECT)
+        self.pedestal = float(pedestal)
+        self.client = c = p.connect(p.DIRECT)
         self._tmp = tempfile.TemporaryDirectory(prefix="tactilekit-world-")
         self.version = 0
         self._closed = False
         try:
-            self._build(
-                shape,
-                arm,
-                object_position,
-                object_pose,
-                table,
-                table_size,
-                table_centre,
-                mesh_collision,
-                cache_dir,
-                pedestal,
+            self.shape = place(shape, object_position, object_pose, self.pedestal)
+            self.table_id = self._add_table(table_size, table_centre) if table else -1
+            self.object_id, self.object_collision = object_body(
+                c, self.shape, mesh_collision, cache_dir, self._tmp.name
             )
+            # Bullet pads convex meshes with a 1 mm collision margin, which would make the
+            # gripper "touch" a mesh object 1 mm early; contact needs exact distances
+            p.changeDynamics(self.object_id, -1, collisionMargin=0.0, physicsClientId=c)
+            self._load_hand()
+            self.arm = None
+            if arm:
+                from ..kinematics import UR5E_HOME
+                from .arm import ArmBody
+
+                self.arm = ArmBody(c)
+                self.set_arm(UR5E_HOME)
+            else:
+                self.set_hand_base(np.eye(4))
         except Exception:
             self.close()
             raise
 
     # -- construction ------------------------------------------------------------------
-    def _build(
-        self,
-        shape,
-        arm,
-        object_position,
-        object_pose,
-        table,
-        table_size,
-        table_centre,
-        mesh_collision,
-        cache_dir,
-        pedestal,
-    ) -> None:
+    def _add_table(self, table_size: tuple[float, float], table_centre: tuple[float, float]) -> int:
+        """The table body (with the post under the placed object if any); its body id."""
         c = self.client
-        self.table_id = -1
-        if pedestal < 0:
-            raise InputError(f"pedestal height must be >= 0, got {pedestal}")
-        self.pedestal = float(pedestal)
-        self.shape = place(shape, object_position, object_pose, self.pedestal)
-        if table:
-            half = [table_size[0] / 2, table_size[1] / 2, TABLE_THICKNESS / 2]
-            types, kw = [p.GEOM_BOX], {"halfExtents": [half], "radii": [0.0], "lengths": [0.0]}
-            frames = [[table_centre[0], table_centre[1], -TABLE_THICKNESS / 2]]
-            if self.pedestal > 0:
-                # The post is part of the table body: touching it is touching the table.
-                centre = self.shape.pose[:3, 3]
-                types.append(p.GEOM_CYLINDER)
-                kw["halfExtents"].append([0.0, 0.0, 0.0])
-                kw["radii"].append(POST_RADIUS)
-                kw["lengths"].append(self.pedestal)
-                frames.append([centre[0], centre[1], self.pedestal / 2])
-            cs = p.createCollisionShapeArray(
-                types, collisionFramePositions=frames, physicsClientId=c, **kw
-            )
-            self.table_id = p.createMultiBody(0, cs, physicsClientId=c)
-        self.object_id, self.object_collision = object_body(
-            c, self.shape, mesh_collision, cache_dir, self._tmp.name
+        half = [table_size[0] / 2, table_size[1] / 2, TABLE_THICKNESS / 2]
+        types, kw = [p.GEOM_BOX], {"halfExtents": [half], "radii": [0.0], "lengths": [0.0]}
+        frames = [[table_centre[0], table_centre[1], -TABLE_THICKNESS / 2]]
+        if self.pedestal > 0:
+            # The post is part of the table body: touching it is touching the table.
+            centre = self.shape.pose[:3, 3]
+            types.append(p.GEOM_CYLINDER)
+            kw["halfExtents"].append([0.0, 0.0, 0.0])
+            kw["radii"].append(POST_RADIUS)
+            kw["lengths"].append(self.pedestal)
+            frames.append([centre[0], centre[1], self.pedestal / 2])
+        cs = p.createCollisionShapeArray(
+            types, collisionFramePositions=frames, physicsClientId=c, **kw
         )
-        # Bullet pads convex meshes with a 1 mm collision margin, which would make the
-        # gripper "touch" a mesh object 1 mm early; contact needs exact distances
-        p.changeDynamics(self.object_id, -1, collisionMargin=0.0, physicsClientId=c)
-        self._load_hand()
-        self.arm = None
-        if arm:
-            from ..kinematics import UR5E_HOME
-            from .arm import ArmBody
-
-            self.arm = ArmBody(c)
-            self.set_arm(UR5E_HOME)
-        else:
-            self.set_hand_base(np.eye(4))
+        return p.createMultiBody(0, cs, physicsClientId=c)
 
     def _load_hand(self) -> None:
         c = self.client
