@@ -53,7 +53,12 @@ def as_query(points: ArrayLike) -> NDArray:
 
 
 def positive_lengths(values: ArrayLike, count: int, what: str) -> NDArray:
-    """Return ``count`` strictly positive finite lengths as float64 or raise."""
+    """Return ``count`` strictly positive finite lengths as read-only float64 or raise.
+
+    Read-only because a shape keeps them as its dimensions: its placed copies
+    (``with_pose``) share the array, and values derived from it once (half extents,
+    "is a sphere") must stay true.
+    """
     try:
         arr = np.asarray(values, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -62,4 +67,5 @@ def positive_lengths(values: ArrayLike, count: int, what: str) -> NDArray:
         raise InputError(f"{what} must be {count} positive numbers, got {arr.size}")
     if not (np.isfinite(arr).all() and (arr > 0).all()):
         raise InputError(f"{what} must be positive and finite, got {arr.tolist()}")
+    arr.flags.writeable = False
     return arr

@@ -312,7 +312,6 @@ class Ellipsoid(Shape):
         subdivisions: int = 4,
     ) -> None:
         self.radii = positive_lengths(radii, 3, "ellipsoid radii")
-        self.radii.flags.writeable = False
         self._sphere = bool(np.ptp(self.radii) <= 1e-12 * self.radii.max())
         self.subdivisions = int(subdivisions)
         super().__init__(pose, name, orientation)
@@ -410,7 +409,6 @@ class Box(Shape):
         orientation: ArrayLike | None = None,
     ) -> None:
         self.extents = positive_lengths(extents, 3, "box extents")
-        self.extents.flags.writeable = False
         self._half = self.extents / 2
         super().__init__(pose, name, orientation)
 
@@ -490,7 +488,6 @@ class Cylinder(Shape):
         if r.size == 1:
             r = np.repeat(r, 2)
         self.radii = positive_lengths(r, 2, "cylinder radii")
-        self.radii.flags.writeable = False
         self.height = float(positive_lengths(height, 1, "cylinder height")[0])
         self._circle = bool(abs(self.radii[0] - self.radii[1]) <= 1e-12 * self.radii.max())
         self.sections = int(sections)
