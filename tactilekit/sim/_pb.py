@@ -23,11 +23,11 @@ def _flush_c_stdout() -> None:
 
 
 @contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence C-level stdout (pybullet's banner, URDF warnings, V-HACD progress)."""
-    fd = 1  # the C library writes to file descriptor 1 whatever sys.stdout is
+def quiet_stdout(fd: int = 1) -> Iterator[None]:
+    """Silence C-level stdout (URDF warnings, V-HACD progress), or ``fd`` 2 for stderr."""
+    # the C library writes to file descriptors 1 and 2 whatever sys.stdout/stderr are
     try:
-        sys.stdout.flush()
+        (sys.stdout if fd == 1 else sys.stderr).flush()
         saved = os.dup(fd)
     except (OSError, ValueError, AttributeError):  # no fd 1 / no sys.stdout (embedded)
         yield
@@ -42,7 +42,8 @@ def quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
-with quiet_stdout():
+# The "pybullet build time" banner goes to stderr in some builds, to stdout in others.
+with quiet_stdout(1), quiet_stdout(2):
     import pybullet as p
 
 __all__ = ["p", "quiet_stdout"]
