@@ -155,13 +155,8 @@ def grid(rows: int, cols: int, pitch_rows: float, pitch_cols: float) -> np.ndarr
 
 
 @dataclass(frozen=True)
-class FlatArray:
-    """A rows x cols grid on a flat face of a link.
-
-    ``centre`` is the middle of the grid on the face, ``along`` the direction rows
-    advance in, ``normal`` the outward face normal (all in the link frame);
-    columns advance along ``normal x along``.
-    """
+class _TaxelGrid:
+    """A rows x cols taxel grid of one sensor on one link; subclasses say how it lies."""
 
     sensor: str
     link: str
@@ -169,6 +164,21 @@ class FlatArray:
     cols: int
     pitch_rows: float
     pitch_cols: float
+
+    def offsets(self) -> np.ndarray:
+        """(rows * cols, 2) float64 centred offsets of the taxels, m (see :func:`grid`)."""
+        return grid(self.rows, self.cols, self.pitch_rows, self.pitch_cols)
+
+
+@dataclass(frozen=True)
+class FlatArray(_TaxelGrid):
+    """A rows x cols grid on a flat face of a link.
+
+    ``centre`` is the middle of the grid on the face, ``along`` the direction rows
+    advance in, ``normal`` the outward face normal (all in the link frame);
+    columns advance along ``normal x along``.
+    """
+
     centre: tuple[float, float, float]
     along: tuple[float, float, float]
     normal: tuple[float, float, float]
@@ -177,13 +187,13 @@ class FlatArray:
         """Positions (rows * cols, 3) and normals (rows * cols, 3) in the link frame."""
         a, n = np.asarray(self.along, float), np.asarray(self.normal, float)
         across = np.cross(n, a)
-        g = grid(self.rows, self.cols, self.pitch_rows, self.pitch_cols)
+        g = self.offsets()
         pos = np.asarray(self.centre) + g[:, :1] * a + g[:, 1:] * across
         return pos, np.tile(n, (len(pos), 1))
 
 
 @dataclass(frozen=True)
-class TipArray:
+class TipArray(_TaxelGrid):
     """A rows x cols grid wrapped around a fingertip's half cylinder (axis along link y).
 
     Rows run around the curve in steps of ``pitch_rows`` of arc, centred
@@ -191,18 +201,12 @@ class TipArray:
     along the cylinder axis (+y).
     """
 
-    sensor: str
-    link: str
-    rows: int
-    cols: int
-    pitch_rows: float
-    pitch_cols: float
     axis_point: tuple[float, float, float]  # cylinder axis, (x, z) used
     radius: float
     angle: float = np.pi / 4
 
     def sample(self) -> tuple[np.ndarray, np.ndarray]:
-        g = grid(self.rows, self.cols, self.pitch_rows, self.pitch_cols)
+        g = self.offsets()
         phi = self.angle + g[:, 0] / self.radius
         normals = np.column_stack([np.cos(phi), np.zeros_like(phi), np.sin(phi)])
         c = np.asarray(self.axis_point, float)
