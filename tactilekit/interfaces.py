@@ -628,11 +628,16 @@ class PlanningProblem:
 
 @dataclass
 class PlanResult:
-    """A planner's answer: a trajectory or the reason there is none."""
+    """A planner's answer: a trajectory or the reason there is none.
+
+    ``checks`` is how many states the planner checked for validity, where it counts
+    them (None otherwise): the work behind ``planning_time``, comparable across machines.
+    """
 
     trajectory: Trajectory | None
     status: str
     planning_time: float = 0.0
+    checks: int | None = None
 
     @property
     def ok(self) -> bool:

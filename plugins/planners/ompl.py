@@ -145,10 +145,10 @@ class OMPLPlanner(Planner):
             path = np.array([[s[i] for i in range(j)] for s in states])
             if first_invalid(problem, path) is None:
                 traj = time_parametrize(problem.joint_names, path)
-                return PlanResult(traj, "exact", time.perf_counter() - t0)
+                return PlanResult(traj, "exact", time.perf_counter() - t0, checks)
             status = "invalid-path"
             ss.clear()
-        return PlanResult(None, status, time.perf_counter() - t0)
+        return PlanResult(None, status, time.perf_counter() - t0, checks)
 
 
 @hookimpl

@@ -6,19 +6,20 @@ trial gives the same result whichever executor, worker or order runs it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
-import os
 import time
 import traceback
-from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .. import defaults
 from ..errors import InputError, TactilekitError
-from .store import append_result, read_store
+from ..workers import process_pool, worker_count
+from .store import append_result, check_store, read_store
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,10 @@ class BenchConfig:
     max_interactions: int = 20
     arm: bool = defaults.ARM
     n_points: int = 2048
+    # Torch threads every trial runs with, whichever executor and worker count: a
+    # reduction split over another number of threads rounds differently, and a last
+    # bit in a belief changes the next touch.
+    threads_per_trial: int = 1
     episode: dict[str, Any] = field(default_factory=dict)
 
     def trial_list(self) -> list[Trial]:
@@ -61,6 +66,22 @@ class BenchConfig:
             for o in self.objects
             for t in self.trials
         ]
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run the block with ``n`` torch threads, then restore the previous count."""
+    try:
+        import torch
+    except ImportError:  # torch is only needed by some completers
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def trial_seed(seed: int, key: str) -> int:
@@ -93,7 +114,8 @@ def run_trial(trial: Trial, cfg: BenchConfig) -> dict[str, Any]:
     t0 = time.perf_counter()
     base = {"key": trial.key, "trial": asdict(trial), "seed": seed}
     try:
-        _, summary = run_episode(spec, ecfg)
+        with torch_threads(cfg.threads_per_trial):
+            _, summary = run_episode(spec, ecfg)
     except TactilekitError as exc:
         return {
             **base,
@@ -110,18 +132,6 @@ def run_trial(trial: Trial, cfg: BenchConfig) -> dict[str, Any]:
             "wall_time_s": time.perf_counter() - t0,
         }
     return {**base, "status": "ok", **summary}
-
-
-def _init_worker(threads: int) -> None:
-    """Give each pool worker its share of the cores: N workers x all-core torch thread
-    pools oversubscribe a small machine and every trial slows down."""
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    os.environ["OMP_NUM_THREADS"] = str(threads)
-    try:
-        import torch
-    except ImportError:  # torch is only needed by some completers
-        return
-    torch.set_num_threads(threads)
 
 
 def _check(cfg: BenchConfig) -> None:
@@ -155,6 +165,9 @@ def run_benchmark(
 ) -> dict[str, Any]:
     """Run every trial of ``cfg`` not yet in ``results``; returns counts."""
     _check(cfg)
+    check_store(results)  # before any trial runs, so no finished trial has nowhere to go
+    if executor == "local":
+        workers = worker_count(workers)
     store = read_store(results)
     done = store.done
     trials = cfg.trial_list()
@@ -180,10 +193,7 @@ def run_benchmark(
         for t in todo:
             record(run_trial(t, cfg))
     else:
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        with ProcessPoolExecutor(
-            max_workers=workers, initializer=_init_worker, initargs=(threads,)
-        ) as pool:
+        with process_pool(workers) as pool:
             futures = {pool.submit(run_trial, t, cfg): t for t in todo}
             try:
                 for fut in as_completed(futures):

@@ -18,9 +18,8 @@ shards still missing, and a finished run is a no-op.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import InputError
+from ..workers import available_cores, process_pool, worker_count
 from .dataset import DATASET_SCHEMA_VERSION, MeshRecord, write_manifest, write_shard
 
 SPLITS = ("train", "val", "test")
@@ -203,7 +203,7 @@ def generate(
             if progress:
                 progress(len(done), len(shards))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(worker_count(workers)) as pool:
             futures = [pool.submit(generate_shard, cfg, seed, s, str(root)) for s in todo]
             try:
                 for fut in as_completed(futures):
@@ -242,4 +242,5 @@ def _plain(d: Any) -> Any:
 
 
 def default_workers() -> int:
-    return max(1, min(4, os.cpu_count() or 1))
+    """One worker per available core, at most 4 (each holds a pybullet world)."""
+    return min(4, available_cores())

@@ -54,9 +54,13 @@ class ExploreConfig:
     joint_weights: tuple[float, ...] = DEFAULT_JOINT_WEIGHTS
     convergence_threshold: float = defaults.CONVERGENCE_THRESHOLD
     convergence_k: int = defaults.CONVERGENCE_K
-    # RRTConnect finds a feasible arm path in well under 0.5 s; a query it has not
-    # solved by then is usually blocked, and each such time-out costs the whole limit.
-    planner_time: float = 0.5
+    # A planning query ends after this many validity checks, not at a deadline, so a
+    # seeded episode plans the same on any machine under any load. RRTConnect solves a
+    # feasible arm query in 300-1200 checks (about 0.1-0.4 s unloaded); one it has not
+    # solved by 1500 is usually blocked, and each such query costs the whole budget.
+    planner_checks: int | None = 1500
+    # Only a hard cap on one query's wall time (a machine far slower than expected).
+    planner_time: float = 10.0
     max_plans: int = 6
     arm: bool = defaults.ARM
     retreat: float = 0.05
@@ -279,6 +283,7 @@ class Explorer:
             is_valid=arm.is_valid,
             time_limit=self.cfg.planner_time,
             seed=seed,
+            max_checks=self.cfg.planner_checks,
         )
 
     def _execute(self, trajectory: Trajectory) -> None:

@@ -12,7 +12,7 @@ from tactilekit.explore.run import EpisodeSpec, run_episode
 from tactilekit.record import read_recording
 from tactilekit.types import Belief
 
-FAST = dict(n_points=256, planner_time=0.5, max_plans=4)
+FAST = dict(n_points=256, max_plans=4)
 
 
 def test_floating_episode_gathers_and_improves(tmp_path):
@@ -38,9 +38,7 @@ def test_floating_episode_gathers_and_improves(tmp_path):
 def test_arm_episode_plans_and_executes(tmp_path):
     res, summary = run_episode(
         EpisodeSpec(object="ball-small", mode="rolling", completer="gpis", planner="ompl"),
-        # 0.5 s per query timed out four times in a row on 2 loaded cores: room, so the
-        # test asks whether the episode plans, not how busy the machine is
-        ExploreConfig(max_interactions=2, **{**FAST, "planner_time": 5.0}),
+        ExploreConfig(max_interactions=2, **FAST),
     )
     first, second = res.interactions
     assert first["contacts"] > 0
@@ -142,10 +140,9 @@ def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
 
 def test_same_seed_same_episode_with_the_arm_and_ompl():
     spec = EpisodeSpec(object="ball-small", mode="grasp", completer="superquadric", seed=2)
-    # A seeded query replays exactly unless it hits its time limit, and where that falls
-    # depends on the machine's load (this failed once in a loaded full run at 0.5 s):
-    # give the queries room so only the seed decides.
-    cfg = dict(max_interactions=3, **{**FAST, "planner_time": 5.0})
+    # Queries end on a budget of validity checks, not a deadline: only the seed decides,
+    # not the machine's load (with a 0.5 s limit this once failed in a loaded full run).
+    cfg = dict(max_interactions=3, **FAST)
     a = run_episode(spec, ExploreConfig(**cfg))[0]
     b = run_episode(spec, ExploreConfig(**cfg))[0]
     assert [r["contacts"] for r in a.interactions] == [r["contacts"] for r in b.interactions]
