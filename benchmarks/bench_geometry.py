@@ -19,7 +19,7 @@ import platform
 import time
 
 import numpy as np
-import trimesh
+from _common import best_time as best_of
 
 from tactilekit.geometry import (
     MeshShape,
@@ -27,28 +27,7 @@ from tactilekit.geometry import (
     get_object,
     object_names,
 )
-
-
-def best_of(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
-
-
-def lumpy_mesh() -> trimesh.Trimesh:
-    """A 5120-face non-convex closed mesh about 100 mm across."""
-    m = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
-    v = m.vertices
-    r = (
-        1.0
-        + 0.15 * np.sin(3 * v[:, 0]) * np.cos(2 * v[:, 1])
-        - 0.25 * np.exp(-((v[:, 2] - 1) ** 2) * 8)
-    )
-    m.vertices = v * r[:, None] * np.array([0.04, 0.05, 0.03])
-    return m
+from tactilekit.testing import lumpy_mesh
 
 
 def main() -> None:

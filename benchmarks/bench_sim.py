@@ -21,8 +21,10 @@ import platform
 import time
 
 import numpy as np
+from _common import median_time as timed
 
 from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
+from tactilekit.testing import palm_facing as palm_pose
 
 
 class GridGripper(Gripper):
@@ -74,24 +76,6 @@ def gripper() -> Gripper:
         return InspireHand()
     except Exception:  # plugin missing or broken: the benchmark still runs
         return GridGripper()
-
-
-def palm_pose(position, normal, axis) -> np.ndarray:
-    z = np.asarray(normal, float)
-    x = np.asarray(axis, float)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, position
-    return T
-
-
-def timed(fn, repeats: int) -> float:
-    """Median wall time of ``fn()`` over ``repeats`` calls, s."""
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
 
 
 def shape(kind: str):

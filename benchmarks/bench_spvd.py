@@ -25,9 +25,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch: avoids 10x 
 
 import argparse
 import json
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +33,7 @@ import torch
 
 torch.set_flush_denormal(True)  # denormal activations once made a forward 20x slower
 
+from _common import median_time  # noqa: E402
 from tactilekit_plugins.completers.spvd import SPVDCompleter  # noqa: E402
 from tactilekit_plugins.completers.spvd.checkpoint import save_checkpoint  # noqa: E402
 from tactilekit_plugins.completers.spvd.model import (  # noqa: E402
@@ -48,13 +47,7 @@ from tactilekit.testing import sphere_patch_cloud  # noqa: E402
 
 def timed(fn, repeats: int) -> float:
     """Median wall time of ``fn()`` over ``repeats`` runs after one warm-up, seconds."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return median_time(fn, repeats, warmup=1)
 
 
 def inputs(kind: str, batch: int, n: int = 2048, m: int = 300, seed: int = 0):

@@ -1,4 +1,4 @@
-"""Helpers for testing tactilekit plugins: conformance checks and pytest fixtures.
+"""Helpers for testing tactilekit plugins: conformance checks, test scenes, pytest fixtures.
 
 The pytest plugin (:mod:`tactilekit.testing.pytest_plugin`) is registered through the
 ``pytest11`` entry point, so its fixtures are available wherever tactilekit is installed.
@@ -11,11 +11,14 @@ from .conformance import (
     check_planner,
     sphere_patch_cloud,
 )
+from .scenes import lumpy_mesh, palm_facing
 
 __all__ = [
     "check_completer",
     "check_contact_mode",
     "check_gripper",
     "check_planner",
+    "lumpy_mesh",
+    "palm_facing",
     "sphere_patch_cloud",
 ]

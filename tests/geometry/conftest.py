@@ -8,6 +8,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from tactilekit.geometry.meshsdf import closest_on_triangles
+from tactilekit.testing import scenes
 
 
 def _reference_unsigned(mesh: trimesh.Trimesh, points: np.ndarray, k: int | None) -> np.ndarray:
@@ -51,13 +52,6 @@ def mesh_distance():
 @pytest.fixture(scope="session")
 def lumpy_mesh() -> trimesh.Trimesh:
     """A non-convex watertight mesh (~5k faces): an ellipsoid with bumps and a dent."""
-    m = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
-    v = m.vertices
-    r = (
-        1.0
-        + 0.15 * np.sin(3 * v[:, 0]) * np.cos(2 * v[:, 1])
-        - 0.25 * np.exp(-((v[:, 2] - 1) ** 2) * 8)
-    )
-    m.vertices = v * r[:, None] * np.array([0.04, 0.05, 0.03])
+    m = scenes.lumpy_mesh()
     assert m.is_watertight and m.volume > 0
     return m

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tactilekit.interfaces import FingerGroup, Gripper, TaxelLayout
+from tactilekit.testing import palm_facing
 
 
 class _Posed:
@@ -181,18 +182,6 @@ class Pincer(Gripper):
         links = ["base"] * len(palm) + ["finger_a"] * 18 + ["finger_b"] * 18
         ids = np.r_[np.zeros(len(palm)), np.ones(18), np.full(18, 2)].astype(np.int32)
         return TaxelLayout(links, pos, nrm, ids, ["palm", "finger_a", "finger_b"])
-
-
-def palm_facing(position, normal, axis) -> np.ndarray:
-    """Palm pose at ``position`` with its normal (z) and gripper axis (x) as given."""
-    z = np.asarray(normal, float) / np.linalg.norm(normal)
-    x = np.asarray(axis, float)
-    x = x - (x @ z) * z
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2] = x, np.cross(z, x), z
-    T[:3, 3] = position
-    return T
 
 
 @pytest.fixture(scope="session")
