@@ -20,6 +20,11 @@ def sphere_obstacle(centre, radius):
     return valid
 
 
+def six_joint_problem(valid, start, goal, **options) -> PlanningProblem:
+    """A query from ``start`` to ``goal`` in the six-joint test space (NAMES, LO, HI)."""
+    return PlanningProblem(NAMES, LO, HI, start, goal, valid, **options)
+
+
 @pytest.mark.parametrize("name", ["linear", "ompl"])
 def test_conformance(name):
     check_planner(create("planner", name))
@@ -28,7 +33,7 @@ def test_conformance(name):
 def test_ompl_goes_around_what_linear_cannot():
     start, goal = -np.ones(6), np.ones(6)
     valid = sphere_obstacle(np.zeros(6), 1.0)
-    problem = PlanningProblem(NAMES, LO, HI, start, goal, valid, time_limit=5.0, resolution=0.02)
+    problem = six_joint_problem(valid, start, goal, time_limit=5.0, resolution=0.02)
     assert create("planner", "linear").plan(problem).status == "collision"
     res = create("planner", "ompl").plan(problem)
     assert res.ok, res.status
@@ -39,14 +44,8 @@ def test_ompl_goes_around_what_linear_cannot():
 
 def test_ompl_other_algorithm_and_bad_name():
     res = create("planner", "ompl", algorithm="RRTstar").plan(
-        PlanningProblem(
-            NAMES,
-            LO,
-            HI,
-            np.zeros(6),
-            np.ones(6) * 0.5,
-            lambda q: np.ones(len(q), bool),
-            time_limit=0.5,
+        six_joint_problem(
+            lambda q: np.ones(len(q), bool), np.zeros(6), np.ones(6) * 0.5, time_limit=0.5
         )
     )
     assert res.ok
@@ -56,7 +55,7 @@ def test_ompl_other_algorithm_and_bad_name():
 
 def test_ompl_reports_invalid_goal():
     valid = sphere_obstacle(np.ones(6), 0.1)
-    problem = PlanningProblem(NAMES, LO, HI, np.zeros(6), np.ones(6), valid, time_limit=0.5)
+    problem = six_joint_problem(valid, np.zeros(6), np.ones(6), time_limit=0.5)
     res = create("planner", "ompl").plan(problem)
     assert not res.ok and res.status == "goal-invalid"
 
@@ -89,9 +88,7 @@ def test_ompl_with_a_seed_gives_the_same_path_and_another_seed_another():
     planner = create("planner", "ompl")
 
     def path(seed):
-        problem = PlanningProblem(
-            NAMES, LO, HI, start, goal, valid, time_limit=5.0, resolution=0.02, seed=seed
-        )
+        problem = six_joint_problem(valid, start, goal, time_limit=5.0, resolution=0.02, seed=seed)
         res = planner.plan(problem)
         assert res.ok, res.status
         return res.trajectory.positions
@@ -114,17 +111,8 @@ def test_ompl_check_budget_makes_a_seeded_query_independent_of_load():
             time.sleep(float(delays.uniform(0, 2e-4)))  # a machine under varying load
             return free(q)
 
-        problem = PlanningProblem(
-            NAMES,
-            LO,
-            HI,
-            start,
-            goal,
-            valid,
-            time_limit=5.0,
-            resolution=0.02,
-            seed=3,
-            max_checks=20000,
+        problem = six_joint_problem(
+            valid, start, goal, time_limit=5.0, resolution=0.02, seed=3, max_checks=20000
         )
         res = planner.plan(problem)
         assert res.ok, res.status
@@ -152,17 +140,8 @@ def test_ompl_check_budget_bounds_the_work_of_an_impossible_query():
             sealed = np.abs(np.linalg.norm(q - goal, axis=1) - 0.3) < 0.05
             return inside(q) & ~sealed
 
-        problem = PlanningProblem(
-            NAMES,
-            LO,
-            HI,
-            start,
-            goal,
-            valid,
-            time_limit=60.0,
-            resolution=0.02,
-            seed=1,
-            max_checks=500,
+        problem = six_joint_problem(
+            valid, start, goal, time_limit=60.0, resolution=0.02, seed=1, max_checks=500
         )
         res = create("planner", "ompl", attempts=2).plan(problem)
         assert not res.ok
