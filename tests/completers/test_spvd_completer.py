@@ -6,6 +6,7 @@ import time
 import numpy as np
 import pytest
 import torch
+from _spvd_quick import QUICK_RECIPE, TINY, BallSource, Killed
 from tactilekit_plugins.completers.spvd import DEFAULT_CHECKPOINT, SPVDCompleter
 from tactilekit_plugins.completers.spvd.checkpoint import (
     load_checkpoint,
@@ -22,8 +23,6 @@ from tactilekit.interfaces import Completer
 from tactilekit.plugins import create
 from tactilekit.testing import check_completer, sphere_patch_cloud
 from tactilekit.types import Belief, TactileCloud
-
-TINY = SPVDConfig(widths=(8, 16, 16), groups=4, time_dim=16, voxel_size=0.2)
 
 
 @pytest.fixture(scope="module")
@@ -188,7 +187,6 @@ def test_a_prior_seeds_the_diffusion_and_stays_close_at_a_low_step(tiny_ckpt):
     assert chamfer_distance(plain.points, sq.points) > 0.2 * size
 
 
-
 class SlowPrior(Completer):
     """A prior that takes a known time: a ball after ``delay`` seconds."""
 
@@ -216,6 +214,7 @@ def test_timings_add_up_with_a_slow_prior(tiny_ckpt):
     rest = info["time_s"] - info["prior_time_s"] - info["sampling_time_s"]
     assert info["sampling_time_s"] > 0 and 0 <= rest < 0.3 * delay
     assert info["time_per_step_s"] == pytest.approx(info["sampling_time_s"] / info["steps"])
+
 
 def test_checkpoint_round_trip(tmp_path):
     torch.manual_seed(3)
@@ -272,33 +271,7 @@ def test_broken_checkpoints_are_checkpoint_errors(tmp_path, tiny_ckpt):
         assert "\n" not in str(info.value), name
 
 
-class BallSource:
-    """Trivially learnable: always the same 64 points of a 3 cm ball, touched on one cap."""
-
-    def __init__(self):
-        rng = np.random.default_rng(0)
-        self.cloud = sphere_patch_cloud(rng, n=120, cap=1.2)
-        u = rng.normal(size=(64, 3))
-        self.normals = u / np.linalg.norm(u, axis=1, keepdims=True)
-        self.points = np.array([0.5, 0.0, 0.03]) + 0.03 * self.normals
-
-    def __len__(self):
-        return 16
-
-    def get(self, index, rng):
-        return self.cloud, self.points, self.normals
-
-
-QUICK = dict(
-    n_points=64,
-    rotate=False,
-    noise_max=0.0,
-    normal_noise=0.0,
-    log_every=20,
-    save_every=1000,
-    val_samples=8,
-    warmup=0.02,
-)
+QUICK = dict(QUICK_RECIPE, log_every=20, val_samples=8)
 
 
 def mid_t_loss(model, source, opts):
@@ -338,10 +311,6 @@ def test_tiny_model_learns_a_trivial_task(tmp_path):
     )
     r = np.linalg.norm(b.points - [0.5, 0.0, 0.03], axis=1)
     assert np.isfinite(r).all() and np.median(r) < 0.3
-
-
-class Killed(Exception):
-    pass
 
 
 def test_interrupted_training_resumes_to_the_same_weights(tmp_path):

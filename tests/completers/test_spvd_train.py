@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from _spvd_quick import QUICK_RECIPE, TINY, BallSource, Killed
 from tactilekit_plugins.completers.spvd import SPVDCompleter
 from tactilekit_plugins.completers.spvd.checkpoint import load_checkpoint, save_checkpoint
 from tactilekit_plugins.completers.spvd.diffusion import (
@@ -16,7 +17,7 @@ from tactilekit_plugins.completers.spvd.diffusion import (
     loss_weights,
     training_loss,
 )
-from tactilekit_plugins.completers.spvd.model import SPVDConfig, SPVDUNet, empty_condition
+from tactilekit_plugins.completers.spvd.model import SPVDUNet, empty_condition
 from tactilekit_plugins.completers.spvd.train import (
     BEST,
     ConcatSource,
@@ -28,39 +29,9 @@ from tactilekit_plugins.completers.spvd.train import (
 )
 
 from tactilekit.errors import InputError
-from tactilekit.testing import sphere_patch_cloud
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = SPVDConfig(widths=(8, 16, 16), groups=4, time_dim=16, voxel_size=0.2)
-QUICK = dict(
-    n_points=64,
-    rotate=False,
-    noise_max=0.0,
-    normal_noise=0.0,
-    log_every=1,
-    save_every=1000,
-    val_samples=4,
-    val_chamfer_samples=2,
-    val_steps=3,
-    warmup=0.02,
-)
-
-
-class BallSource:
-    """The same 64 points of a 3 cm ball, touched on one cap (a fixed, learnable task)."""
-
-    def __init__(self, n=16):
-        rng = np.random.default_rng(0)
-        self.cloud = sphere_patch_cloud(rng, n=120, cap=1.2)
-        u = rng.normal(size=(64, 3))
-        self.points = np.array([0.5, 0.0, 0.03]) + 0.03 * u / np.linalg.norm(u, axis=1)[:, None]
-        self.n = n
-
-    def __len__(self):
-        return self.n
-
-    def get(self, index, rng):
-        return self.cloud, self.points, np.zeros_like(self.points)
+QUICK = dict(QUICK_RECIPE, log_every=1, val_samples=4, val_chamfer_samples=2, val_steps=3)
 
 
 def state(model):
@@ -101,10 +72,6 @@ def test_no_ema_ships_the_training_weights(tmp_path):
     assert last.ema_state is None
     for k, v in load_checkpoint(res.model_path).model.state_dict().items():
         assert torch.equal(v, last.model.state_dict()[k]), k
-
-
-class Killed(Exception):
-    pass
 
 
 def test_a_killed_run_resumes_the_same_curve_with_ema_and_optimizer(tmp_path):
