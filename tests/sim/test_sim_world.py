@@ -171,3 +171,36 @@ def test_the_moved_world_calls_still_answer_for_one_version(arm_world, pincer):
         )
     with pytest.deprecated_call():
         assert SimRobot(w).is_valid(Q).tolist() == [True, False]
+
+
+def test_bad_world_options_are_one_line_input_errors(pincer, shapes):
+    for kw, words in ((dict(pedestal=-0.01), "pedestal"), (dict(mesh_collision="x"), "mesh")):
+        with pytest.raises(InputError, match=words) as info:
+            World(shapes["Sphere"](0.05), pincer, arm=False, **kw)
+        assert "\n" not in str(info.value)
+
+
+def test_a_pedestal_lifts_the_object_on_a_post_of_the_table(pincer, shapes):
+    with World(shapes["Sphere"](0.05), pincer, arm=False, pedestal=0.03) as w:
+        assert abs(w.shape.bounds[0, 2] - 0.03) < 1e-12  # resting on the post's top
+        # the post is table: a point 1 cm beside it at half its height is 2 mm from it
+        probe = p.createMultiBody(
+            0,
+            p.createCollisionShape(p.GEOM_SPHERE, radius=1e-3, physicsClientId=w.client),
+            basePosition=[0.5 + 0.008 + 0.003, 0.0, 0.015],
+            physicsClientId=w.client,
+        )
+        (c,) = p.getClosestPoints(w.table_id, probe, 0.01, physicsClientId=w.client)
+        # Bullet's cylinder-sphere distance is iterative (GJK): tens of micrometres off
+        assert c[8] == pytest.approx(0.002, abs=1e-4)
+
+
+def test_palm_facing_points_the_palm_normal_and_keeps_the_gripper_axis_across_it():
+    from tactilekit.testing import palm_facing
+
+    T = palm_facing([0.1, 0.2, 0.3], [0, 0, -2.0], [1.0, 0.0, 0.5])
+    np.testing.assert_allclose(T[:3, 3], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(T[:3, 2], [0, 0, -1.0])
+    np.testing.assert_allclose(T[:3, 0], [1.0, 0, 0], atol=1e-15)  # the part along z dropped
+    np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-15)
+    assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
