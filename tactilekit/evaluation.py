@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from .data import TactileDataset
+from .errors import InputError
 from .interfaces import Completer
 
 
@@ -35,11 +36,14 @@ def evaluate_completer(
     rng: np.random.Generator,
     limit: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    skipped: list[dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per (record, truncation) sample: Chamfer (mm, normalised), F-score, time.
 
     ``time_s`` is the completion's own ``Belief.info["time_s"]`` (the whole
-    :meth:`~tactilekit.interfaces.Completer.complete` call).
+    :meth:`~tactilekit.interfaces.Completer.complete` call). With a ``skipped`` list, a
+    sample the completer refuses as input (too few distinct contacts) is appended to it
+    as ``{"record", "category", "truncation", "reason"}`` instead of ending the run.
     """
     from .geometry.metrics import chamfer_distance, fscore, normalized_chamfer
 
@@ -47,7 +51,22 @@ def evaluate_completer(
     rows = []
     for k, i in enumerate(order):
         cloud, rec, level = dataset.sample(int(i))
-        belief = completer.complete(cloud, n_points=n_points, n_samples=1, rng=rng)
+        try:
+            belief = completer.complete(cloud, n_points=n_points, n_samples=1, rng=rng)
+        except InputError as exc:
+            if skipped is None:
+                raise
+            skipped.append(
+                {
+                    "record": int(rec.mesh_id),
+                    "category": rec.category,
+                    "truncation": float(level),
+                    "reason": str(exc),
+                }
+            )
+            if progress:
+                progress(k + 1, len(order))
+            continue
         gt = np.asarray(rec.gt_points, np.float64)
         f, p, r = fscore(belief.points, gt, threshold)
         rows.append(

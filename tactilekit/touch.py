@@ -9,8 +9,44 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
 from .interfaces import ContactMode, Gripper
 from .types import Interaction
+
+#: Largest start gap, m: farther than this an approach never reaches the object.
+MAX_STANDOFF = 0.5
+
+
+def check_standoff(standoff: float, what: str = "standoff", scale: float = 1.0, unit: str = "m"):
+    """InputError unless ``standoff`` (m) is finite, above 0 and at most :data:`MAX_STANDOFF`.
+
+    ``scale`` and ``unit`` say it as the user gave it (1000, 'mm' for ``--standoff-mm``).
+    """
+    if not (np.isfinite(standoff) and 0 < standoff <= MAX_STANDOFF):
+        raise InputError(
+            f"{what} must be above 0 and at most {MAX_STANDOFF * scale:g} {unit},"
+            f" got {standoff * scale:g}"
+        )
+
+
+def check_direction(direction: np.ndarray, what: str = "direction") -> np.ndarray:
+    """``direction`` (3,) as a unit vector; InputError for a zero or non-finite one."""
+    d = np.asarray(direction, dtype=float)
+    n = float(np.linalg.norm(d)) if d.shape == (3,) else 0.0
+    if d.shape != (3,) or not np.isfinite(d).all() or n < 1e-9:
+        raise InputError(f"{what} must be a non-zero finite x,y,z direction, got {d.tolist()}")
+    return d / n
+
+
+def _check_pose(pose: np.ndarray) -> None:
+    T = np.asarray(pose, dtype=float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise InputError(f"start_pose must be a finite (4, 4) pose, got shape {T.shape}")
+    R = T[:3, :3]
+    if not (np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.allclose(T[3], [0, 0, 0, 1])):
+        raise InputError(
+            "start_pose must be a rigid transform (orthonormal rotation, last row 0 0 0 1)"
+        )
 
 
 @dataclass
@@ -42,11 +78,21 @@ def touch(
     arm: bool = False,
     index: int = 0,
 ) -> TouchResult:
-    """Build a world, put the palm at ``start_pose`` and run ``mode`` once."""
+    """Build a world, put the palm at ``start_pose`` (4, 4) and run ``mode`` once.
+
+    Raises
+    ------
+    InputError
+      A mode the gripper cannot run, a start pose that is not a finite rigid transform,
+      or an ``rng`` that is not a numpy Generator; checked before the world is built.
+    """
     from .geometry.metrics import contact_volume
     from .sim.scene import make_robot
 
     mode.check(gripper)
+    _check_pose(start_pose)
+    if not isinstance(rng, np.random.Generator):
+        raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     t0 = time.perf_counter()
     robot = make_robot(shape, gripper, arm=arm)
     try:

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import defaults
+from ..errors import InputError
 from .store import read_store
 
 SHORT = defaults.MODE_LABELS
@@ -271,7 +272,24 @@ def figures(results: list[dict[str, Any]], agg: dict[str, Any], arms: list[str],
 
 
 def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
+    """Write report.md and the figures into ``out``; returns the numbers shown.
+
+    Raises
+    ------
+    InputError
+      A store that holds no result at all (empty, or every line corrupt): an empty
+      report would read as a run with nothing in it.
+    """
     store = read_store(results_path)
+    if not store.results:
+        what = (
+            f"all {len(store.corrupt_lines)} non-empty line(s) are corrupt"
+            if store.corrupt_lines
+            else "it holds no results"
+        )
+        if store.other_version:
+            what += f" ({store.other_version} of another schema version)"
+        raise InputError(f"nothing to report in {results_path}: {what}")
     ok = [r for r in store.results if r.get("status") == "ok"]
     agg = aggregate(ok)
     arms = sorted(
@@ -341,5 +359,9 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
     }
 
 
-def _pct(v: float | None) -> str:
+def format_pct(v: float | None) -> str:
+    """A headline percentage as shown: whole percent (``'7 %'``), ``'-'`` when absent."""
     return "-" if v is None else f"{v:.0f} %"
+
+
+_pct = format_pct

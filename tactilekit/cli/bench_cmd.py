@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -10,46 +9,23 @@ import typer
 from rich.console import Console
 
 from .. import defaults
+from ..bench.config import CONFIG_KEYS  # noqa: F401  (its old home; kept for callers)
+from ..bench.report import format_pct as _pct
 from ..hookspecs import hookimpl
-from .common import UI, Debug, Json, Quiet, Seed, handle_errors
-
-
-def _split(value: str) -> tuple[str, ...]:
-    return tuple(v.strip() for v in value.split(",") if v.strip())
-
-
-#: The options a --config file may set, each the name of a ``benchmark`` parameter.
-CONFIG_KEYS = (
-    "objects",
-    "modes",
-    "trials",
-    "completer",
-    "planner",
-    "policies",
-    "gripper",
-    "max_interactions",
-    "arm",
-    "seed",
-    "episode",
+from .common import (
+    N_TRIALS,
+    UI,
+    Completer,
+    Gripper,
+    Planner,
+    Seed,
+    Workers,
+    command,
+    integers,
+    names,
+    output_folder,
+    worker_processes,
 )
-
-
-def _read_config(path: Path) -> dict[str, Any]:
-    from ..errors import InputError
-
-    try:
-        opts = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"cannot read config {path}: {exc}") from None
-    if not isinstance(opts, dict):
-        raise InputError(f"config {path} must be a JSON object of options")
-    unknown = sorted(set(opts) - set(CONFIG_KEYS))
-    if unknown:
-        raise InputError(
-            f"config {path}: unknown option(s) {', '.join(unknown)};"
-            f" known: {', '.join(CONFIG_KEYS)}"
-        )
-    return opts
 
 
 def _merged(ctx: typer.Context, config: dict[str, Any], name: str, value: Any) -> Any:
@@ -63,7 +39,21 @@ def _merged(ctx: typer.Context, config: dict[str, Any], name: str, value: Any) -
     return ",".join(str(v) for v in got) if isinstance(got, list) else got
 
 
+def _check_modes(mode_names: tuple[str, ...], gripper: str) -> tuple[str, ...]:
+    """The modes' canonical names, each checked against the gripper it would run on."""
+    from ..plugins import get_registry
+
+    reg = get_registry()
+    grip = reg.get("gripper", gripper)
+    modes = tuple(reg.get("contact_mode", m).name for m in mode_names)
+    hand = grip.create()
+    for m in modes:
+        reg.create("contact_mode", m).check(hand)
+    return modes
+
+
 def benchmark(
+    ui: UI,
     ctx: typer.Context,
     results: Path = typer.Option(
         Path("runs/benchmark/results.jsonl"),
@@ -78,10 +68,10 @@ def benchmark(
         help="Contact modes, comma-separated (see `tactilekit plugins list`).",
     ),
     trials: str = typer.Option("0,1,2,3,4", "--trials", help="Initial poses (0-4)."),
-    completer: str = typer.Option(defaults.DEFAULT_COMPLETER, "--completer", "-c"),
-    planner: str = typer.Option(defaults.DEFAULT_PLANNER, "--planner", "-p"),
+    completer: Completer = defaults.DEFAULT_COMPLETER,
+    planner: Planner = defaults.DEFAULT_PLANNER,
     policies: str = typer.Option("coverage", "--policies", help="coverage and/or spread."),
-    gripper: str = typer.Option(defaults.DEFAULT_GRIPPER, "--gripper", "-g"),
+    gripper: Gripper = defaults.DEFAULT_GRIPPER,
     max_interactions: int = typer.Option(20, "--max-interactions", min=1),
     arm: bool = typer.Option(defaults.ARM, "--arm/--floating"),
     config: Path = typer.Option(
@@ -89,54 +79,61 @@ def benchmark(
         "--config",
         help="JSON file with any of these options; a flag given on the command line wins.",
     ),
-    workers: int = typer.Option(1, "--workers", "-j", min=1, help="Local processes."),
+    workers: Workers = 1,
     executor: str = typer.Option("local", "--executor", help="local or ray."),
     address: str = typer.Option(None, "--address", help="Ray cluster address."),
     seed: Seed = 0,
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Run objects x modes x initial poses (135 trials by default); resumes where it stopped."""
-    from ..bench.runner import BenchConfig, run_benchmark
+    from ..bench import runner
+    from ..bench.config import read_config
+    from ..bench.store import check_store
     from ..errors import InputError
-    from ..geometry.catalogue import object_names
+    from ..geometry.catalogue import check_object, object_names
     from ..plugins import get_registry
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
-    opts = _read_config(config) if config is not None else {}
+    # Every option is checked here, before the first trial runs: a mistake found after
+    # hours of trials (or inside a worker) costs the run.
+    opts = read_config(config) if config is not None else {}
+    check_store(results)
+    n_workers = worker_processes(ui, workers)
+    if executor not in ("local", "ray"):
+        raise InputError(f"--executor must be 'local' or 'ray', got {executor!r}")
 
     def pick(name: str, value: Any) -> Any:
         return _merged(ctx, opts, name, value)
 
-    objects, trials = pick("objects", objects), pick("trials", trials)
-    objs = list(object_names()) if objects == "all" else _split(str(objects))
+    objects = pick("objects", objects)
+    objs = tuple(object_names()) if objects == "all" else names(objects, "--objects")
+    for o in objs:
+        check_object(o)
+    gripper = str(pick("gripper", gripper))
+    mode_list = _check_modes(names(pick("modes", modes), "--modes"), gripper)
+    policy_list = names(pick("policies", policies), "--policies")
+    for p in policy_list:
+        if p not in ("coverage", "spread"):
+            raise InputError(f"--policies must be coverage and/or spread, got {p!r}")
     reg = get_registry()
-    mode_list = [reg.get("contact_mode", m).name for m in _split(str(pick("modes", modes)))]
-    try:
-        trial_list = tuple(int(t) for t in _split(str(trials)))
-    except ValueError:
-        raise InputError(f"--trials must be integers, got {trials!r}") from None
-    try:
-        cfg = BenchConfig(
-            objects=tuple(objs),
-            modes=tuple(mode_list),
-            trials=trial_list,
-            completer=str(pick("completer", completer)),
-            planner=str(pick("planner", planner)),
-            policies=_split(str(pick("policies", policies))),
-            gripper=str(pick("gripper", gripper)),
-            seed=int(pick("seed", seed)),
-            max_interactions=int(pick("max_interactions", max_interactions)),
-            arm=bool(pick("arm", arm)),
-            episode=dict(opts.get("episode", {})),
-        )
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"bad benchmark option: {exc}") from None
+    completer, planner = str(pick("completer", completer)), str(pick("planner", planner))
+    reg.get("completer", completer)
+    reg.get("planner", planner)
+    cfg = runner.BenchConfig(
+        objects=objs,
+        modes=mode_list,
+        trials=integers(pick("trials", trials), "--trials", 0, N_TRIALS - 1),
+        completer=completer,
+        planner=planner,
+        policies=policy_list,
+        gripper=gripper,
+        seed=int(pick("seed", seed)),
+        max_interactions=int(pick("max_interactions", max_interactions)),
+        arm=bool(pick("arm", arm)),
+        episode=dict(opts.get("episode", {})),
+    )
     n = len(cfg.trial_list())
-    ui.log(f"{n} trials -> {results} ({executor}, {workers} worker(s)); Ctrl-C keeps results")
+    ui.log(f"{n} trials -> {results} ({executor}, {n_workers} worker(s)); Ctrl-C keeps results")
 
-    def progress(line: dict, done: int, total: int) -> None:
+    def on_result(line: dict, done: int, total: int) -> None:
         t = line["trial"]
         what = (
             f"{line['interactions']} interactions, chamfer {line['final_chamfer_mm']:.1f} mm"
@@ -145,8 +142,8 @@ def benchmark(
         )
         ui.log(f"[{done}/{total}] {t['object']} {t['mode']} trial {t['trial']}: {what}")
 
-    counts = run_benchmark(
-        results, cfg, workers=workers, executor=executor, address=address, on_result=progress
+    counts = runner.run_benchmark(
+        results, cfg, workers=n_workers, executor=executor, address=address, on_result=on_result
     )
     data = {"results": str(results), **counts}
     ui.result(
@@ -161,31 +158,31 @@ def benchmark(
 
 
 def report(
+    ui: UI,
     results: Path = typer.Argument(..., help="Results store written by `tactilekit benchmark`."),
     out: Path = typer.Option(None, "--out", "-o", help="Directory (default: beside RESULTS)."),
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Table I (markdown), Fig. 6 (a)-(d) PNGs and the headline numbers beside the paper's."""
     from ..bench.report import report as make_report
-    from ..errors import InputError
+    from ..bench.store import MAX_STORE_BYTES
+    from ..fileio import input_file
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
-    if not results.is_file():
-        raise InputError(f"no such results file: {results}")
-    data = make_report(results, out or results.parent / "report")
+    input_file(results, "results file", MAX_STORE_BYTES)
+    out = output_folder(out or results.parent / "report", "report folder")
+    data = make_report(results, out)
     if data["corrupt_lines"]:
         ui.log(f"skipped {len(data['corrupt_lines'])} corrupt line(s): {data['corrupt_lines']}")
 
     def render(console: Console) -> None:
-        console.print(data["table"])
+        console.print(data["table"], markup=False, highlight=False)
         h = data["headline"]
         console.print(
-            f"fewer interactions: {h['fewer_interactions_pct']} % (paper 34 %),"
-            f" accuracy improvement: {h['accuracy_improvement_pct']} % (paper 55 %)"
+            f"fewer interactions: {_pct(h['fewer_interactions_pct'])} (paper 34 %),"
+            f" accuracy improvement: {_pct(h['accuracy_improvement_pct'])} (paper 55 %)",
+            markup=False,
+            highlight=False,
         )
-        console.print(f"-> {data['report']}, {len(data['figures'])} figures")
+        console.print(f"-> {data['report']}, {len(data['figures'])} figures", markup=False)
 
     ui.result(data, render)
 
@@ -193,5 +190,5 @@ def report(
 @hookimpl
 def tactilekit_register_commands(app: typer.Typer) -> None:
     """Built-in commands, registered like a plugin's."""
-    app.command("benchmark")(handle_errors(benchmark))
-    app.command("report")(handle_errors(report))
+    app.command("benchmark")(command(benchmark))
+    app.command("report")(command(report))

@@ -7,24 +7,40 @@ on stderr; exit codes: 0 ok, 1 failed, 2 bad usage or input, 130 interrupted.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import inspect
 import json
 import sys
 import traceback
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Annotated, Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
 from rich.console import Console
 from rich.text import Text
 
-from ..errors import TactilekitError
+from ..errors import InputError, TactilekitError
 from ..jsonable import jsonable
 
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+#: Largest seed: numpy's legacy generators and torch take 32-bit seeds.
+MAX_SEED = 2**32 - 1
+
 Seed = Annotated[
-    int, typer.Option("--seed", help="Random seed; a run is reproducible from seed and options.")
+    int,
+    typer.Option(
+        "--seed",
+        min=0,
+        max=MAX_SEED,
+        help="Random seed; a run is reproducible from seed and options.",
+    ),
 ]
 Json = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON on stdout.")]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No logs or progress on stderr.")]
@@ -128,3 +144,133 @@ def run_app(app: typer.Typer, argv: list[str] | None, prog_name: str) -> int:
 
 def rng_from_seed(seed: int) -> np.random.Generator:
     return np.random.default_rng(seed)
+
+
+#: The benchmark's initial robot poses, numbered 0-4 (see explore.episode).
+N_TRIALS = 5
+
+# The options several commands share, declared once so their flags and help agree.
+Gripper = Annotated[
+    str, typer.Option("--gripper", "-g", help="Gripper plugin (see `tactilekit plugins list`).")
+]
+Mode = Annotated[
+    str,
+    typer.Option(
+        "--mode", "-m", help="Contact mode, a name or alias from `tactilekit plugins list`."
+    ),
+]
+Object = Annotated[str, typer.Option("--object", "-o", help="Catalogue name or mesh file.")]
+Units = Annotated[str, typer.Option("--units", help="Units of a mesh file: m or mm.")]
+Completer = Annotated[str, typer.Option("--completer", "-c", help="Completer plugin.")]
+Planner = Annotated[str, typer.Option("--planner", "-p", help="Planner plugin.")]
+OutDir = Annotated[Path, typer.Option("--out", help="Output directory.")]
+Workers = Annotated[
+    int,
+    typer.Option(
+        "--workers", "-j", min=0, help="Local processes (0: one per core; capped at the cores)."
+    ),
+]
+
+
+def command(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn(ui, **options)`` as a typer command: --json/--quiet/--debug added, errors handled.
+
+    Every command takes the same three output options and builds the same :class:`UI`
+    from them; declaring them here keeps their flags and help identical everywhere.
+    """
+    sig = inspect.signature(fn, eval_str=True)
+    own = [p for name, p in sig.parameters.items() if name != "ui"]
+    extra = [
+        inspect.Parameter("json_", inspect.Parameter.KEYWORD_ONLY, default=False, annotation=Json),
+        inspect.Parameter("quiet", inspect.Parameter.KEYWORD_ONLY, default=False, annotation=Quiet),
+        inspect.Parameter("debug", inspect.Parameter.KEYWORD_ONLY, default=False, annotation=Debug),
+    ]
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, json_: bool = False, quiet: bool = False, debug: bool = False, **kw):
+        return fn(*args, ui=UI(json=json_, quiet=quiet, debug=debug), **kw)
+
+    params = own + extra
+    wrapper.__signature__ = sig.replace(parameters=params)  # type: ignore[attr-defined]
+    # typer reads annotations too; give it the resolved ones, not this module's strings
+    wrapper.__annotations__ = {p.name: p.annotation for p in params}
+    del wrapper.__wrapped__  # typer must see the new signature, not fn's
+    return handle_errors(wrapper)
+
+
+@contextlib.contextmanager
+def progress(ui: UI, *fields: str, transient: bool = False) -> Iterator[Progress]:
+    """A progress bar on stderr (off under --quiet): description, bar, n/N, elapsed, ``fields``.
+
+    ``fields`` are extra rich column templates such as ``"loss {task.fields[loss]}"``.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        *fields,
+        console=ui.err,
+        disable=ui.quiet,
+        transient=transient,
+    ) as bar:
+        yield bar
+
+
+def worker_processes(ui: UI, requested: int, what: str = "--workers") -> int:
+    """``requested`` capped at the cores here, the cap logged as one warning line."""
+    from ..workers import worker_count
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        n = worker_count(requested, what)
+    for w in caught:
+        ui.log(f"warning: {w.message}")
+    return n
+
+
+def names(value: str, option: str) -> tuple[str, ...]:
+    """A comma-separated option as its non-empty items; InputError when there are none."""
+    items = tuple(v.strip() for v in str(value).split(",") if v.strip())
+    if not items:
+        raise InputError(f"{option} names nothing (got {value!r}); give at least one")
+    return items
+
+
+def integers(value: str, option: str, low: int, high: int) -> tuple[int, ...]:
+    """A comma-separated option as integers in ``low..high``, each once; InputError else."""
+    out: list[int] = []
+    for item in names(value, option):
+        try:
+            v = int(item)
+        except ValueError:
+            raise InputError(f"{option} must be integers, got {item!r} in {value!r}") from None
+        if not low <= v <= high:
+            raise InputError(f"{option} must be in {low}..{high}, got {v}")
+        if v not in out:
+            out.append(v)
+    return tuple(out)
+
+
+def output_path(path: Path, what: str, inputs: Iterable[Path] = ()) -> Path:
+    """``path`` checked as a writable output before any work runs (see fileio.output_file)."""
+    from ..fileio import output_file
+
+    return output_file(path, what, inputs=inputs)
+
+
+def output_folder(path: Path, what: str = "output folder") -> Path:
+    """``path`` created as a writable folder before any work runs."""
+    from ..fileio import output_dir
+
+    return output_dir(path, what)
+
+
+def positive(value: float | None, option: str) -> None:
+    """InputError unless ``value`` (when given) is a finite number above 0."""
+    import math
+
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InputError(f"{option} must be a number above 0, got {value:g}")

@@ -11,38 +11,56 @@ from rich.table import Table
 
 from .. import defaults
 from ..hookspecs import hookimpl
-from .common import UI, Debug, Json, Quiet, Seed, rng_from_seed
-
-CompleterOpt = typer.Option(
-    defaults.DEFAULT_COMPLETER, "--completer", "-c", help="Completer plugin name."
+from .common import (
+    UI,
+    Completer,
+    Seed,
+    command,
+    output_path,
+    positive,
+    progress,
+    rng_from_seed,
 )
 
 
 def complete(
-    input: Path = typer.Argument(..., help="Tactile cloud: PLY (x y z [nx ny nz]) or NPZ."),
+    ui: UI,
+    input: Path = typer.Argument(..., help="Tactile cloud: PLY (x y z, optional nx ny nz) or NPZ."),
     out: Path = typer.Option(Path("pred.ply"), "--out", "-o", help="Output .ply or .npz."),
-    completer: str = CompleterOpt,
+    completer: Completer = defaults.DEFAULT_COMPLETER,
     points: int = typer.Option(2048, "--points", min=16, help="Points to predict."),
     samples: int = typer.Option(1, "--samples", min=1, help="Samples drawn in one batch."),
     seed: Seed = 0,
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Complete a sparse tactile cloud into a dense shape (normals estimated if missing)."""
-    from ..cloud_io import read_cloud, write_cloud
-    from ..plugins import create
+    import numpy as np
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
+    from ..cloud_io import CLOUD_SUFFIXES, read_cloud, write_cloud
+    from ..completion import checked_cloud
+    from ..errors import InputError
+    from ..plugins import create, get_registry
+
+    # Everything the user gave is checked before the model loads or runs.
+    get_registry().get("completer", completer)
+    if out.suffix.lower() not in CLOUD_SUFFIXES:
+        raise InputError(f"--out {out}: unsupported point-cloud format; use .ply or .npz")
+    samples_out = out.with_suffix(".samples.npz")
+    output_path(out, "--out", inputs=[input])
+    if samples > 1:
+        output_path(samples_out, "samples file", inputs=[input])
     cloud = read_cloud(input)
+    try:  # too few points, NaN, wrong units: said before the model loads, naming the file
+        checked_cloud(cloud)
+    except InputError as exc:
+        raise InputError(f"{input}: {exc}") from None
     model = create("completer", completer)
     belief = model.complete(cloud, n_points=points, n_samples=samples, rng=rng_from_seed(seed))
     write_cloud(out, belief.points, belief.normals)
     if belief.samples is not None:
-        np_out = out.with_suffix(".samples.npz")
-        import numpy as np
+        from ..fileio import atomic_write
 
-        np.savez(np_out, samples=belief.samples)
+        with atomic_write(samples_out) as f:
+            np.savez(f, samples=belief.samples)
     data = {
         "input_points": len(cloud),
         "output_points": len(belief.points),
@@ -60,6 +78,7 @@ def complete(
 
 
 def eval_completion(
+    ui: UI,
     dataset: Path = typer.Argument(..., help="Dataset directory from `tactilekit generate`."),
     completer: list[str] = typer.Option(
         [defaults.DEFAULT_COMPLETER],
@@ -68,29 +87,37 @@ def eval_completion(
         help="Completer(s) to compare; repeat the option.",
     ),
     split: str = typer.Option("test", "--split", help="Dataset split."),
-    limit: int = typer.Option(None, "--limit", help="Evaluate at most N samples."),
+    limit: int = typer.Option(None, "--limit", min=1, help="Evaluate at most N samples."),
     points: int = typer.Option(2048, "--points", min=16),
     threshold_mm: float = typer.Option(5.0, "--threshold-mm", help="F-score distance, mm."),
     out: Path = typer.Option(None, "--out", "-o", help="Write results (JSON) here."),
     seed: Seed = 0,
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
-    """Chamfer and F-score per category and truncation level, and inference time."""
-    from rich.progress import Progress
+    """Chamfer and F-score per category and truncation level, and inference time.
 
+    A sample no completer can take (too few distinct contacts) is skipped with a
+    one-line reason and counted, not allowed to end the evaluation.
+    """
     from ..data import TactileDataset
+    from ..errors import InputError
     from ..evaluation import aggregate, evaluate_completer
-    from ..plugins import create
+    from ..fileio import atomic_write
+    from ..plugins import create, get_registry
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
+    positive(threshold_mm, "--threshold-mm")
+    for name in completer:
+        get_registry().get("completer", name)
+    if out is not None:
+        output_path(out, "--out")
     ds = TactileDataset(dataset, split)
-    results = {}
-    with Progress(console=ui.err, transient=True, disable=quiet) as progress:
+    if len(ds) == 0:
+        raise InputError(f"dataset {dataset} has no samples in split {split!r}")
+    results, skipped = {}, {}
+    with progress(ui, transient=True) as bar:
         for name in completer:
             model = create("completer", name)
-            task = progress.add_task(name, total=min(limit or len(ds), len(ds)))
+            task = bar.add_task(name, total=min(limit or len(ds), len(ds)))
+            skips: list[dict] = []
             rows = evaluate_completer(
                 model,
                 ds,
@@ -98,22 +125,33 @@ def eval_completion(
                 threshold=threshold_mm / 1000.0,
                 rng=rng_from_seed(seed),
                 limit=limit,
-                progress=lambda k, n, task=task: progress.update(task, completed=k),
+                progress=lambda k, n, task=task: bar.update(task, completed=k),
+                skipped=skips,
             )
+            for s in skips:
+                ui.log(
+                    f"skipped {name} on record {s['record']} truncation {s['truncation']:g}:"
+                    f" {s['reason']}"
+                )
+            skipped[name] = len(skips)
+            if not rows:
+                raise InputError(f"{name}: every sample of {dataset} ({split}) was skipped")
             results[name] = {
                 "by_category": aggregate(rows, "category"),
                 "by_truncation": aggregate(rows, "truncation"),
                 "rows": rows,
+                "skipped": skips,
             }
     data = {
         "dataset": str(dataset),
         "split": split,
         "threshold_mm": threshold_mm,
+        "skipped": skipped,
         "results": results,
     }
     if out:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(data, indent=2))
+        with atomic_write(out) as f:
+            f.write(json.dumps(data, indent=2).encode())
 
     def render(console: Console) -> None:
         for by in ("by_category", "by_truncation"):
@@ -129,7 +167,10 @@ def eval_completion(
                 )
             console.print(table)
         for name, r in results.items():
-            console.print(f"{name}: {r['by_category']['all']['time_s']:.3f} s per completion")
+            console.print(
+                f"{name}: {r['by_category']['all']['time_s']:.3f} s per completion"
+                + (f", {skipped[name]} sample(s) skipped" if skipped[name] else "")
+            )
 
     ui.result(
         {k: v for k, v in data.items() if k != "results"}
@@ -142,7 +183,5 @@ def eval_completion(
 def tactilekit_register_commands(app: typer.Typer) -> None:
     """``tactilekit complete`` and ``eval-completion`` (built-ins, registered like a
     plugin's commands)."""
-    from .common import handle_errors
-
-    app.command("complete")(handle_errors(complete))
-    app.command("eval-completion")(handle_errors(eval_completion))
+    app.command("complete")(command(complete))
+    app.command("eval-completion")(command(eval_completion))

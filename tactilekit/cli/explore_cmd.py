@@ -10,42 +10,42 @@ from rich.table import Table
 
 from .. import defaults
 from ..hookspecs import hookimpl
-from .common import UI, Debug, Json, Quiet, Seed, handle_errors
+from .common import (
+    N_TRIALS,
+    UI,
+    Completer,
+    Gripper,
+    Mode,
+    Object,
+    OutDir,
+    Planner,
+    Seed,
+    Units,
+    command,
+    output_folder,
+)
 
 
 def explore(
-    gripper: str = typer.Option(
-        defaults.DEFAULT_GRIPPER, "--gripper", "-g", help="Gripper plugin."
-    ),
-    mode: str = typer.Option(
-        defaults.DEFAULT_MODE,
-        "--mode",
-        "-m",
-        help="Contact mode, a name or alias from `tactilekit plugins list`.",
-    ),
-    object_: str = typer.Option(
-        defaults.DEFAULT_OBJECT, "--object", "-o", help="Catalogue name or mesh file."
-    ),
-    units: str = typer.Option("m", "--units", help="Units of a mesh file: m or mm."),
-    completer: str = typer.Option(
-        defaults.DEFAULT_COMPLETER, "--completer", "-c", help="Completer plugin."
-    ),
-    planner: str = typer.Option(
-        defaults.DEFAULT_PLANNER, "--planner", "-p", help="Planner plugin."
-    ),
+    ui: UI,
+    gripper: Gripper = defaults.DEFAULT_GRIPPER,
+    mode: Mode = defaults.DEFAULT_MODE,
+    object_: Object = defaults.DEFAULT_OBJECT,
+    units: Units = "m",
+    completer: Completer = defaults.DEFAULT_COMPLETER,
+    planner: Planner = defaults.DEFAULT_PLANNER,
     policy: str = typer.Option(
         "coverage", "--policy", help="coverage (the paper's) or spread (diffusion samples)."
     ),
     max_interactions: int = typer.Option(20, "--max-interactions", min=1),
-    trial: int = typer.Option(0, "--trial", min=0, help="Initial robot pose (0-4)."),
+    trial: int = typer.Option(
+        0, "--trial", min=0, max=N_TRIALS - 1, help="Initial robot pose (0-4)."
+    ),
     arm: bool = typer.Option(
         defaults.ARM, "--arm/--floating", help="UR5e with IK and planning, or a floating hand."
     ),
-    out: Path = typer.Option(Path("runs/explore"), "--out", help="Output directory."),
+    out: OutDir = Path("runs/explore"),
     seed: Seed = 0,
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Explore an object by touch until the predicted shape converges.
 
@@ -53,8 +53,19 @@ def explore(
     """
     from ..explore.episode import ExploreConfig
     from ..explore.run import EpisodeSpec, run_episode
+    from ..geometry.catalogue import check_object
+    from ..plugins import get_registry
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
+    check_object(object_, units)
+    reg = get_registry()
+    for kind, name in (
+        ("gripper", gripper),
+        ("contact_mode", mode),
+        ("completer", completer),
+        ("planner", planner),
+    ):
+        reg.get(kind, name)
+    output_folder(out, "--out folder")
     spec = EpisodeSpec(
         object=object_,
         gripper=gripper,
@@ -114,4 +125,4 @@ def explore(
 @hookimpl
 def tactilekit_register_commands(app: typer.Typer) -> None:
     """Built-in commands, registered like a plugin's."""
-    app.command("explore")(handle_errors(explore))
+    app.command("explore")(command(explore))

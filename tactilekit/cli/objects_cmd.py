@@ -9,20 +9,17 @@ from rich.console import Console
 from rich.table import Table
 
 from ..hookspecs import hookimpl
-from .common import UI, Debug, Json, Quiet, handle_errors
+from .common import UI, Units, command, output_path
 
 app = typer.Typer(help="The object catalogue and user meshes.", no_args_is_help=True)
 
-Units = typer.Option("m", "--units", help="Units of a mesh file: m or mm.")
-
 
 @app.command("list")
-@handle_errors
-def list_objects_cmd(json_: Json = False, quiet: Quiet = False, debug: Debug = False) -> None:
+@command
+def list_objects_cmd(ui: UI) -> None:
     """The catalogue: the paper's nine test objects (Table I)."""
     from ..geometry.catalogue import list_objects
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
     specs = list_objects()
     data = {"objects": [spec_dict(s) for s in specs]}
 
@@ -49,22 +46,23 @@ def spec_dict(spec) -> dict:
 
 
 @app.command("show")
-@handle_errors
+@command
 def show(
+    ui: UI,
     name: str = typer.Argument(..., help="Catalogue name or a mesh file (STL, OBJ, PLY, GLB)."),
     out: Path = typer.Option(Path("object.png"), "--out", "-o", help="PNG to write."),
-    units: str = Units,
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
+    units: Units = "m",
 ) -> None:
     """Render an object to a PNG and print its size."""
-    from ..geometry.catalogue import load_object
+    from ..errors import InputError
+    from ..geometry.catalogue import check_object, load_object
     from ..viz import render_shape
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
+    check_object(name, units)
+    if out.suffix.lower() != ".png":
+        raise InputError(f"--out {out} must be a .png file")
+    output_path(out, "--out", inputs=[Path(name)])
     shape = load_object(name, units=units)
-    out.parent.mkdir(parents=True, exist_ok=True)
     render_shape(shape, out, title=shape.name)
     lo, hi = shape.bounds
     data = {

@@ -8,20 +8,18 @@ from rich.table import Table
 
 from ..hookspecs import PLUGIN_API, hookimpl
 from ..plugins import KINDS, get_registry
-from .common import UI, Debug, Json, Quiet, handle_errors
+from .common import UI, command
 
 app = typer.Typer(help="Inspect installed plugins.", no_args_is_help=True)
 
 
 @app.command("list")
-@handle_errors
+@command
 def list_plugins(
+    ui: UI,
     kind: str = typer.Option(
         None, "--kind", help=f"Only one kind: {', '.join(KINDS)}.", show_default=False
     ),
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Every registered gripper, contact mode, completer and planner, and broken plugins.
 
@@ -29,7 +27,6 @@ def list_plugins(
     hook, or clashes with a name already taken) is listed with the reason; the exit
     code stays 0, as the others work.
     """
-    ui = UI(json=json_, quiet=quiet, debug=debug)
     registry = get_registry()
     if kind is not None and kind not in KINDS:
         from ..errors import UnknownNameError

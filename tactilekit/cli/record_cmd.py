@@ -10,23 +10,20 @@ from rich.table import Table
 from rich.text import Text
 
 from ..hookspecs import hookimpl
-from .common import UI, Debug, Json, Quiet, handle_errors
+from .common import UI, command
 
 app = typer.Typer(help="Inspect MCAP episode recordings.", no_args_is_help=True)
 
 
 @app.command("show")
-@handle_errors
+@command
 def show(
+    ui: UI,
     path: Path = typer.Argument(..., help="An .mcap file written by tactilekit."),
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Summarise a recording: topics, message counts, duration, metrics; reads cut-off files."""
     from ..record import read_recording
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
     rec = read_recording(path)
     data = rec.summary()
     data["metrics"] = [m for _, m in rec.iter("/metrics")]

@@ -9,57 +9,67 @@ import typer
 
 from .. import defaults
 from ..hookspecs import hookimpl
-from .common import UI, Debug, Json, Quiet, Seed, rng_from_seed
+from .common import (
+    UI,
+    Gripper,
+    Mode,
+    Object,
+    OutDir,
+    Seed,
+    Units,
+    command,
+    output_folder,
+    rng_from_seed,
+)
 
 
 def touch(
-    gripper: str = typer.Option(
-        defaults.DEFAULT_GRIPPER, "--gripper", "-g", help="Gripper plugin."
-    ),
-    mode: str = typer.Option(
-        defaults.DEFAULT_TOUCH_MODE,
-        "--mode",
-        "-m",
-        help="Contact mode, a name or alias from `tactilekit plugins list`.",
-    ),
-    object_: str = typer.Option(
-        "ball-small", "--object", "-o", help="Catalogue name or mesh file."
-    ),
-    units: str = typer.Option("m", "--units", help="Units of a mesh file: m or mm."),
+    ui: UI,
+    gripper: Gripper = defaults.DEFAULT_GRIPPER,
+    mode: Mode = defaults.DEFAULT_TOUCH_MODE,
+    object_: Object = "ball-small",
+    units: Units = "m",
     arm: bool = typer.Option(
         False, "--arm/--floating", help="Mount the gripper on the UR5e, or let it float."
     ),
     direction: str = typer.Option(
         "0,0,1", "--direction", help="Approach from this direction (x,y,z from the object)."
     ),
-    standoff_mm: float = typer.Option(40.0, "--standoff-mm", help="Start gap to the object."),
+    standoff_mm: float = typer.Option(
+        40.0, "--standoff-mm", help="Start gap to the object, mm (above 0, at most 500)."
+    ),
     random_start: bool = typer.Option(
         False, "--random-start", help="Random start pose (seeded) instead of --direction."
     ),
-    out: Path = typer.Option(Path("runs/touch"), "--out", help="Output directory."),
+    out: OutDir = Path("runs/touch"),
     seed: Seed = 0,
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Touch an object once; print contact count and volume; write touch.png and touch.mcap."""
     from ..errors import InputError
-    from ..geometry.catalogue import load_object
-    from ..plugins import create
+    from ..geometry.catalogue import check_object, load_object
+    from ..plugins import create, get_registry
     from ..sim.scene import facing_pose, placed, random_start_pose
-    from ..touch import record_touch
+    from ..touch import check_direction, check_standoff, record_touch
     from ..touch import touch as run_touch
 
-    ui = UI(json=json_, quiet=quiet, debug=debug)
+    try:
+        d = np.array([float(v) for v in direction.split(",")])
+    except ValueError:
+        d = np.empty(0)
+    if d.shape != (3,):
+        raise InputError(f"--direction must be three numbers x,y,z, got {direction!r}")
+    check_direction(d, "--direction")
+    check_standoff(standoff_mm / 1000, "--standoff-mm", scale=1000, unit="mm")
+    check_object(object_, units)
+    reg = get_registry()
+    reg.get("gripper", gripper)
+    reg.get("contact_mode", mode)
+    output_folder(out, "--out folder")
     rng = rng_from_seed(seed)
     shape = load_object(object_, units=units)
     grip = create("gripper", gripper)
     contact_mode = create("contact_mode", mode)
-    try:
-        d = np.array([float(v) for v in direction.split(",")])
-        assert d.shape == (3,)
-    except (ValueError, AssertionError):
-        raise InputError(f"--direction must be three numbers x,y,z, got {direction!r}") from None
+    contact_mode.check(grip)
     where = placed(shape)  # start poses are computed on the object as placed in the world
     start = (
         random_start_pose(where, rng, standoff_mm / 1000)
@@ -94,6 +104,4 @@ def touch(
 @hookimpl
 def tactilekit_register_commands(app: typer.Typer) -> None:
     """``tactilekit touch`` (a built-in, registered like a plugin's commands)."""
-    from .common import handle_errors
-
-    app.command("touch")(handle_errors(touch))
+    app.command("touch")(command(touch))

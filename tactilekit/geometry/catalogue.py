@@ -30,6 +30,7 @@ __all__ = [
     "DR_AXIS",
     "DR_DEGREES",
     "ObjectSpec",
+    "check_object",
     "get_object",
     "list_objects",
     "load_object",
@@ -232,6 +233,41 @@ def random_primitive(
 _MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off")
 
 
+def _resolve(name_or_path: str | Path, units: str) -> str | Path:
+    """A catalogue name (str) or a mesh file (Path) checked to exist; no mesh is read.
+
+    A URL is refused by name: ``Path`` would fold ``https://`` into ``https:/`` and the
+    error would show a path the user never typed.
+    """
+    from tactilekit.geometry.meshes import MAX_FILE_BYTES, UNITS
+
+    from ..fileio import input_file
+
+    if units not in UNITS:
+        raise InputError(f"--units must be one of {', '.join(UNITS)}, got {units!r}")
+    key = str(name_or_path)
+    if key in _BY_NAME and not isinstance(name_or_path, Path):
+        return key
+    if "://" in key:
+        raise InputError(f"URLs are not fetched; download the file first: {key}")
+    if not key.strip():
+        raise InputError("the object name is empty; give a catalogue name or a mesh file")
+    path = Path(key)
+    looks_like_file = path.suffix.lower() in _MESH_SUFFIXES or "/" in key or "\\" in key
+    if not (looks_like_file or path.exists()):
+        raise UnknownNameError("object", key, object_names())
+    return input_file(path, "mesh file", MAX_FILE_BYTES)
+
+
+def check_object(name_or_path: str | Path, units: str = "m") -> None:
+    """Raise what :func:`load_object` would for a bad name or a missing/odd file, at once.
+
+    For checking a list of objects before a long run; the mesh itself is read only by
+    :func:`load_object`.
+    """
+    _resolve(name_or_path, units)
+
+
 def load_object(name_or_path: str | Path, units: str = "m", resolution: int = 96) -> Shape:
     """A catalogue object by name, or a mesh file as a :class:`MeshShape`.
 
@@ -249,16 +285,14 @@ def load_object(name_or_path: str | Path, units: str = "m", resolution: int = 96
     UnknownNameError
       A name that is neither in the catalogue nor looks like a file.
     InputError
-      A mesh file that cannot be used (see :func:`load_mesh`).
+      A URL (never fetched), units other than 'm'/'mm', or a mesh file that cannot be
+      used (see :func:`load_mesh`).
     """
     from tactilekit.geometry.meshes import load_mesh
 
-    key = str(name_or_path)
-    if key in _BY_NAME and not isinstance(name_or_path, Path):
-        return get_object(key)
-    path = Path(key)
-    looks_like_file = path.suffix.lower() in _MESH_SUFFIXES or "/" in key or "\\" in key
-    if not (looks_like_file or path.exists()):
-        raise UnknownNameError("object", key, object_names())
+    where = _resolve(name_or_path, units)
+    if isinstance(where, str):
+        return get_object(where)
+    path = where
     mesh = load_mesh(path, units=units)
     return MeshShape(mesh, name=path.stem, resolution=resolution)

@@ -130,7 +130,7 @@ def test_cli_benchmark_report_and_errors(tmp_path):
     res = runner.invoke(build_app(), [*base, "--executor", "slurm"])
     assert res.exit_code == 2 and "executor" in res.stderr
     res = runner.invoke(build_app(), ["report", str(tmp_path / "none.jsonl")])
-    assert res.exit_code == 2 and "no such results file" in res.stderr
+    assert res.exit_code == 2 and "results file not found" in res.stderr
 
 
 def test_ray_executor_gives_the_local_results(tmp_path):

@@ -41,7 +41,7 @@ def test_complete_ply_to_ply(tmp_path):
 
 def test_complete_errors(tmp_path):
     res = run("complete", tmp_path / "missing.ply", "--completer", "gpis")
-    assert res.exit_code == 2 and "no such file" in res.stderr
+    assert res.exit_code == 2 and "not found" in res.stderr
     write_cloud(tmp_path / "one.npz", np.array([[0.5, 0, 0.1]]))
     res = run("complete", tmp_path / "one.npz", "--completer", "gpis")
     assert res.exit_code == 2 and "distinct point" in res.stderr

@@ -13,7 +13,7 @@ from tactilekit.cli.common import UI, print_error
     [
         (["explore", "--seed", "abc"], "'--seed'"),
         (["explore", "--no-such-option"], "--no-such-option"),
-        (["benchmark", "-j", "0"], "'--workers'"),
+        (["benchmark", "-j", "-1"], "'--workers'"),
         (["no-such-command"], "no-such-command"),
     ],
 )

@@ -34,7 +34,7 @@ def test_trimesh_reads_what_we_write(tmp_path):
 
 
 def test_bad_files(tmp_path):
-    with pytest.raises(InputError, match="no such file"):
+    with pytest.raises(InputError, match="not found"):
         read_cloud(tmp_path / "none.ply")
     (tmp_path / "x.ply").write_bytes(b"garbage")
     with pytest.raises(InputError, match="not a PLY"):

@@ -11,15 +11,19 @@ from pathlib import Path
 import typer
 
 from tactilekit import hookimpl
-from tactilekit.cli.common import UI, Debug, Json, Quiet, Seed, handle_errors
+from tactilekit.cli.common import UI, Seed, command
 
 
 def train(
+    ui: UI,
     data: Path = typer.Option(
-        Path("data/primitives"), "--data", "-d", help="Dataset from `tactilekit generate`."
+        Path("data/primitives"),
+        "--data",
+        "-d",
+        help="Dataset from `tactilekit generate` (or 'synthetic').",
     ),
     out: Path = typer.Option(Path("runs/spvd"), "--out", "-o", help="Checkpoints and log."),
-    steps: int = typer.Option(None, "--steps", help="Optimiser steps (or --epochs)."),
+    steps: int = typer.Option(None, "--steps", min=1, help="Optimiser steps (or --epochs)."),
     epochs: float = typer.Option(None, "--epochs", help="Passes over the training samples."),
     batch_size: int = typer.Option(8, "--batch-size", "-b", min=1),
     lr: float = typer.Option(5e-4, "--lr", help="Peak learning rate."),
@@ -42,37 +46,50 @@ def train(
         True, "--resume/--restart", help="Continue from OUT/last.safetensors if it is there."
     ),
     seed: Seed = 0,
-    json_: Json = False,
-    quiet: Quiet = False,
-    debug: Debug = False,
 ) -> None:
     """Train SPVD on a generated dataset; rerun the same command to resume."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+    from tactilekit.cli.common import output_folder, positive, progress
+    from tactilekit.errors import InputError
+
+    # Checked before torch loads or a step runs: a typo found after an hour is an hour lost.
+    for value, option in ((epochs, "--epochs"), (lr, "--lr"), (max_time_min, "--max-time-min")):
+        positive(value, option)
+    if str(data) != "synthetic":
+        from tactilekit.data.dataset import read_manifest
+
+        read_manifest(data)
+    if init is not None:
+        from tactilekit.fileio import input_file
+
+        input_file(init, "--init checkpoint")
+    if prior is not None and prior not in ("", "none"):
+        from tactilekit.plugins import get_registry
+
+        from tactilekit.errors import UnknownNameError
+
+        try:
+            entry = get_registry().get("completer", prior)
+        except UnknownNameError as exc:
+            raise InputError(f"--prior: {exc}") from None
+        if entry.name == "spvd":
+            raise InputError("--prior spvd: spvd cannot be its own prior")
+    output_folder(out, "--out folder")
 
     from .train import TrainOptions
     from .train import train as run
 
     if steps is None and epochs is None:
         epochs = 20.0
-    ui = UI(json=json_, quiet=quiet, debug=debug)
     opts = TrainOptions(
         max_time=None if max_time_min is None else 60.0 * max_time_min,
         t_max=t_max,
         sampler_prior=prior,
     )
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        "loss {task.fields[loss]}",
-        console=ui.err,
-        disable=quiet,
-    ) as progress:
-        task = progress.add_task("steps", total=None, loss="-")
+    with progress(ui, "loss {task.fields[loss]}") as bar:
+        task = bar.add_task("steps", total=None, loss="-")
 
         def on_step(d: dict) -> None:
-            progress.update(
+            bar.update(
                 task,
                 completed=d.get("step", 0),
                 total=d.get("total"),
@@ -116,4 +133,4 @@ def train(
 
 @hookimpl
 def tactilekit_register_commands(app: typer.Typer) -> None:
-    app.command("train")(handle_errors(train))
+    app.command("train")(command(train))
