@@ -63,9 +63,8 @@ def train(
 
         input_file(init, "--init checkpoint")
     if prior is not None and prior not in ("", "none"):
-        from tactilekit.plugins import get_registry
-
         from tactilekit.errors import UnknownNameError
+        from tactilekit.plugins import get_registry
 
         try:
             entry = get_registry().get("completer", prior)
