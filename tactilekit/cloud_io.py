@@ -165,6 +165,8 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
     for key in ("points", "normals"):
         if key in d:
             a = d[key]
+            if not isinstance(a, np.ndarray):  # a member that is not a .npy file
+                raise InputError(f"{path}: '{key}' in the NPZ is not a .npy array")
             if a.dtype.kind not in "iuf" or a.ndim != 2 or a.shape[1] != 3:
                 raise InputError(
                     f"{path}: '{key}' must be an (n, 3) array of numbers, got {a.shape}"

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import InputError
+from ..fileio import output_dir
 from .store import read_store
 
 SHORT = defaults.MODE_LABELS
@@ -296,8 +297,7 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
         {_arm(r) for r in ok},
         key=lambda a: (list(SHORT).index(a.split("+")[0]) if a.split("+")[0] in SHORT else 9, a),
     )
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(out, "report folder")
     table = table_markdown(agg, arms)
     head = headline(agg)
     pics = figures(ok, agg, arms, out) if ok else []

@@ -23,7 +23,6 @@ from .common import (
     command,
     integers,
     names,
-    output_folder,
     worker_processes,
 )
 
@@ -103,16 +102,22 @@ def benchmark(
     def pick(name: str, value: Any) -> Any:
         return _merged(ctx, opts, name, value)
 
+    def said(name: str) -> str:
+        """How an error names the option: the flag, or the config key it came from."""
+        if _merged(ctx, opts, name, None) is None:
+            return "--" + name.replace("_", "-")
+        return f"config {config}: {name}"
+
     objects = pick("objects", objects)
-    objs = tuple(object_names()) if objects == "all" else names(objects, "--objects")
+    objs = tuple(object_names()) if objects == "all" else names(objects, said("objects"))
     for o in objs:
         check_object(o)
     gripper = str(pick("gripper", gripper))
-    mode_list = _check_modes(names(pick("modes", modes), "--modes"), gripper)
-    policy_list = names(pick("policies", policies), "--policies")
+    mode_list = _check_modes(names(pick("modes", modes), said("modes")), gripper)
+    policy_list = names(pick("policies", policies), said("policies"))
     for p in policy_list:
         if p not in ("coverage", "spread"):
-            raise InputError(f"--policies must be coverage and/or spread, got {p!r}")
+            raise InputError(f"{said('policies')} must be coverage and/or spread, got {p!r}")
     reg = get_registry()
     completer, planner = str(pick("completer", completer)), str(pick("planner", planner))
     reg.get("completer", completer)
@@ -120,7 +125,7 @@ def benchmark(
     cfg = runner.BenchConfig(
         objects=objs,
         modes=mode_list,
-        trials=integers(pick("trials", trials), "--trials", 0, N_TRIALS - 1),
+        trials=integers(pick("trials", trials), said("trials"), 0, N_TRIALS - 1),
         completer=completer,
         planner=planner,
         policies=policy_list,
@@ -168,8 +173,7 @@ def report(
     from ..fileio import input_file
 
     input_file(results, "results file", MAX_STORE_BYTES)
-    out = output_folder(out or results.parent / "report", "report folder")
-    data = make_report(results, out)
+    data = make_report(results, out or results.parent / "report")
     if data["corrupt_lines"]:
         ui.log(f"skipped {len(data['corrupt_lines'])} corrupt line(s): {data['corrupt_lines']}")
 
