@@ -19,6 +19,7 @@ from .common import (
     Gripper,
     Planner,
     Seed,
+    Sensor,
     Workers,
     command,
     integers,
@@ -82,6 +83,7 @@ def benchmark(
     executor: str = typer.Option("local", "--executor", help="local or ray."),
     address: str = typer.Option(None, "--address", help="Ray cluster address."),
     seed: Seed = 0,
+    sensor: Sensor = defaults.DEFAULT_SENSOR,
 ) -> None:
     """Run objects x modes x initial poses (135 trials by default); resumes where it stopped."""
     from ..bench import runner
@@ -94,7 +96,6 @@ def benchmark(
     # Every option is checked here, before the first trial runs: a mistake found after
     # hours of trials (or inside a worker) costs the run.
     opts = read_config(config) if config is not None else {}
-    check_store(results)
     n_workers = worker_processes(ui, workers)
     if executor not in ("local", "ray"):
         raise InputError(f"--executor must be 'local' or 'ray', got {executor!r}")
@@ -122,6 +123,14 @@ def benchmark(
     completer, planner = str(pick("completer", completer)), str(pick("planner", planner))
     reg.get("completer", completer)
     reg.get("planner", planner)
+    check_store(results)  # outputs last: a bad option leaves no folder behind
+    from ..sensor_model import SensorModel
+
+    sensor_spec = pick("sensor", sensor)
+    try:
+        SensorModel.resolve(sensor_spec)
+    except InputError as exc:
+        raise InputError(f"{said('sensor')}: {exc}") from None
     cfg = runner.BenchConfig(
         objects=objs,
         modes=mode_list,
@@ -134,6 +143,7 @@ def benchmark(
         max_interactions=int(pick("max_interactions", max_interactions)),
         arm=bool(pick("arm", arm)),
         episode=dict(opts.get("episode", {})),
+        sensor=sensor_spec,
     )
     n = len(cfg.trial_list())
     ui.log(f"{n} trials -> {results} ({executor}, {n_workers} worker(s)); Ctrl-C keeps results")

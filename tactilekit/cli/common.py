@@ -67,7 +67,7 @@ class UI:
 
     def log(self, message: str) -> None:
         # Plain text: a file name or a value like "[nan nan nan]" is not rich markup.
-        self.err.print(message, markup=False, highlight=False)
+        self.err.print(message, markup=False, highlight=False, soft_wrap=True)
 
     def result(self, data: Any, render: Callable[[Console], None] | None = None) -> None:
         """Print ``data`` as JSON with --json, else call ``render`` (or print it)."""
@@ -163,6 +163,14 @@ Object = Annotated[str, typer.Option("--object", "-o", help="Catalogue name or m
 Units = Annotated[str, typer.Option("--units", help="Units of a mesh file: m or mm.")]
 Completer = Annotated[str, typer.Option("--completer", "-c", help="Completer plugin.")]
 Planner = Annotated[str, typer.Option("--planner", "-p", help="Planner plugin.")]
+Sensor = Annotated[
+    str,
+    typer.Option(
+        "--sensor",
+        help="Sensor model preset: ideal (exact contacts, true normals) or realistic"
+        " (RH56 threshold, noise, dropout, pose error, latency, estimated normals).",
+    ),
+]
 OutDir = Annotated[Path, typer.Option("--out", help="Output directory.")]
 Workers = Annotated[
     int,

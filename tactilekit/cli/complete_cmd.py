@@ -44,15 +44,15 @@ def complete(
     get_registry().get("completer", completer)
     if out.suffix.lower() not in CLOUD_SUFFIXES:
         raise InputError(f"--out {out}: unsupported point-cloud format; use .ply or .npz")
-    samples_out = out.with_suffix(".samples.npz")
-    output_path(out, "--out", inputs=[input])
-    if samples > 1:
-        output_path(samples_out, "samples file", inputs=[input])
     cloud = read_cloud(input)
     try:  # too few points, NaN, wrong units: said before the model loads, naming the file
         checked_cloud(cloud)
     except InputError as exc:
         raise InputError(f"{input}: {exc}") from None
+    samples_out = out.with_suffix(".samples.npz")
+    output_path(out, "--out", inputs=[input])
+    if samples > 1:
+        output_path(samples_out, "samples file", inputs=[input])
     model = create("completer", completer)
     belief = model.complete(cloud, n_points=points, n_samples=samples, rng=rng_from_seed(seed))
     write_cloud(out, belief.points, belief.normals)

@@ -55,14 +55,13 @@ def show(
 ) -> None:
     """Render an object to a PNG and print its size."""
     from ..errors import InputError
-    from ..geometry.catalogue import check_object, load_object
+    from ..geometry.catalogue import load_object
     from ..viz import render_shape
 
-    check_object(name, units)
     if out.suffix.lower() != ".png":
         raise InputError(f"--out {out} must be a .png file")
+    shape = load_object(name, units=units)  # reading the input is its check
     output_path(out, "--out", inputs=[Path(name)])
-    shape = load_object(name, units=units)
     render_shape(shape, out, title=shape.name)
     lo, hi = shape.bounds
     data = {

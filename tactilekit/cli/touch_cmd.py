@@ -16,6 +16,7 @@ from .common import (
     Object,
     OutDir,
     Seed,
+    Sensor,
     Units,
     command,
     output_folder,
@@ -43,12 +44,12 @@ def touch(
     ),
     out: OutDir = Path("runs/touch"),
     seed: Seed = 0,
+    sensor: Sensor = defaults.DEFAULT_SENSOR,
 ) -> None:
     """Touch an object once; print contact count and volume; write touch.png and touch.mcap."""
     from ..errors import InputError
     from ..geometry.catalogue import check_object, load_object
     from ..plugins import create, get_registry
-    from ..sim.scene import facing_pose, placed, random_start_pose
     from ..touch import check_direction, check_standoff, record_touch
     from ..touch import touch as run_touch
 
@@ -61,10 +62,15 @@ def touch(
     check_direction(d, "--direction")
     check_standoff(standoff_mm / 1000, "--standoff-mm", scale=1000, unit="mm")
     check_object(object_, units)
+    from ..sensor_model import SensorModel
+
+    sensor_model = SensorModel.resolve(sensor)
     reg = get_registry()
     reg.get("gripper", gripper)
     reg.get("contact_mode", mode)
     output_folder(out, "--out folder")
+    from ..sim.scene import facing_pose, placed, random_start_pose  # imports the simulator
+
     rng = rng_from_seed(seed)
     shape = load_object(object_, units=units)
     grip = create("gripper", gripper)
@@ -77,12 +83,18 @@ def touch(
         else facing_pose(where, d, standoff_mm / 1000)
     )
     ui.log(f"{contact_mode.name} on {shape.name} with {grip.name} ({'arm' if arm else 'floating'})")
-    result = run_touch(shape, grip, contact_mode, start, rng, arm=arm)
+    result = run_touch(shape, grip, contact_mode, start, rng, arm=arm, sensor=sensor_model)
     files = record_touch(
         result,
         where,
         out,
-        {"seed": seed, "object": shape.name, "gripper": grip.name, "mode": contact_mode.name},
+        {
+            "seed": seed,
+            "object": shape.name,
+            "gripper": grip.name,
+            "mode": contact_mode.name,
+            "sensor": sensor_model.name,
+        },
     )
     data = {**result.summary(), **files, "object": shape.name, "gripper": grip.name, "seed": seed}
     if not result.interaction.contact:
