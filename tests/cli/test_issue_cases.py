@@ -76,18 +76,18 @@ CASES = [
     Case("usage_workers_negative", lambda f: [*BENCH, "-j", "-1"], 2, "'--workers'"),
     Case("usage_unknown_option", lambda f: ["touch", "--no-such"], 2, "--no-such"),
     # Exit 1 with a leaked exception, now exit 2 with a plain message
-    Case("ply_count_lots", lambda f: ["complete", str(FUZZ / "ply_count_not_a_number.ply")], 2,
-         "vertex count must be a whole number, got 'lots'"),
-    Case("ply_count_negative", lambda f: ["complete", str(FUZZ / "ply_count_negative.ply")], 2,
-         "must be 0 or more, got -5"),
-    Case("ply_count_zero", lambda f: ["complete", str(FUZZ / "ply_count_zero.ply")], 2,
-         "declares 0 vertices"),
-    Case("ply_short_row", lambda f: ["complete", str(FUZZ / "ply_short_row.ply")], 2,
-         "columns changed from 3 to 2"),
-    Case("ply_text_body", lambda f: ["complete", str(FUZZ / "ply_text_body.ply")], 2,
-         "could not convert string 'hello'"),
-    Case("npz_string_points", lambda f: ["complete", str(FUZZ / "npz_string_points.npz")], 2,
-         "array of numbers"),
+    *(
+        Case(id, lambda f, name=name: ["complete", str(FUZZ / name)], 2, needle)
+        for id, name, needle in (
+            ("ply_count_lots", "ply_count_not_a_number.ply",
+             "vertex count must be a whole number, got 'lots'"),
+            ("ply_count_negative", "ply_count_negative.ply", "must be 0 or more, got -5"),
+            ("ply_count_zero", "ply_count_zero.ply", "declares 0 vertices"),
+            ("ply_short_row", "ply_short_row.ply", "columns changed from 3 to 2"),
+            ("ply_text_body", "ply_text_body.ply", "could not convert string 'hello'"),
+            ("npz_string_points", "npz_string_points.npz", "array of numbers"),
+        )
+    ),
     Case("seed_negative", lambda f: ["complete", f.cloud(), "--seed", "-1"], 2, "'--seed'"),
     Case("config_wrong_type", lambda f: [*BENCH, "--config", f.config({"seed": "1"}),
                                          "--results", f.results()], 2, "seed must be an integer"),
@@ -207,15 +207,10 @@ def dataset_with_a_two_point_record(tmp_path):
         u = rng.normal(size=(256, 3))
         u /= np.linalg.norm(u, axis=1, keepdims=True)
         records.append(MeshRecord(cloud, (0.5, 0, 0.03) + 0.03 * u, u, "ball", i, np.full(3, 0.06)))
-    write_shard(tmp_path / "test-00000.npz", records)
-    write_manifest(
-        tmp_path,
-        seed=1,
-        config={},
-        splits={"test": ["test-00000.npz"]},
-        counts={"test": 2},
-        complete=True,
-    )
+    shard = "test-00000.npz"
+    write_shard(tmp_path / shard, records)
+    meta = {"seed": 1, "config": {}, "splits": {"test": [shard]}, "counts": {"test": 2}}
+    write_manifest(tmp_path, **meta, complete=True)
     return tmp_path
 
 
