@@ -16,6 +16,9 @@ DEFAULT_MODE = "palm-rolling"
 #: ``touch`` and dataset generation: the paper's training data are grasps.
 DEFAULT_TOUCH_MODE = "grasp-release"
 DEFAULT_OBJECT = "ball-small"
+#: The sensor model of new runs (:mod:`tactilekit.sensor_model`): ``ideal`` is the exact
+#: sensing the simulator always had, ``realistic`` the RH56DFTP as argued in docs/simulator.md.
+DEFAULT_SENSOR = "realistic"
 
 #: Chamfer distance between consecutive beliefs under which an episode has converged,
 #: m, and how many consecutive beliefs must stay under it (section IV-A).

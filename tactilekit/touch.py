@@ -54,6 +54,7 @@ class TouchResult:
     interaction: Interaction
     contact_volume: float
     wall_time: float
+    sensor_model: dict[str, Any] | None = None
 
     def summary(self) -> dict[str, Any]:
         inter = self.interaction
@@ -66,6 +67,8 @@ class TouchResult:
             "wall_time_s": self.wall_time,
             "approach_distance_m": inter.info.get("approach_distance"),
             "status": inter.info.get("status", inter.info.get("approach_status")),
+            "approach_status": inter.info.get("approach_status"),
+            "sensor_model": self.sensor_model,
         }
 
 
@@ -77,8 +80,13 @@ def touch(
     rng: np.random.Generator,
     arm: bool = False,
     index: int = 0,
+    sensor: Any = None,
 ) -> TouchResult:
     """Build a world, put the palm at ``start_pose`` (4, 4) and run ``mode`` once.
+
+    ``sensor`` is the sensor model (preset name, mapping or
+    :class:`~tactilekit.sensor_model.SensorModel`; :data:`tactilekit.defaults.DEFAULT_SENSOR`
+    when None); its random draws come from a stream spawned off ``rng``.
 
     Raises
     ------
@@ -87,21 +95,23 @@ def touch(
       or an ``rng`` that is not a numpy Generator; checked before the world is built.
     """
     from .geometry.metrics import contact_volume
+    from .sensor_model import SensorModel
     from .sim.scene import make_robot
 
     mode.check(gripper)
+    model = SensorModel.resolve(sensor)
     _check_pose(start_pose)
     if not isinstance(rng, np.random.Generator):
         raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     t0 = time.perf_counter()
-    robot = make_robot(shape, gripper, arm=arm)
+    robot = make_robot(shape, gripper, arm=arm, sensor=model, rng=rng.spawn(1)[0])
     try:
         robot.reset_palm_pose(start_pose)
         inter = mode.run(robot, index, rng)
     finally:
         robot.close()
     vol = contact_volume(inter.frame.points) if len(inter.frame) else 0.0
-    return TouchResult(inter, vol, time.perf_counter() - t0)
+    return TouchResult(inter, vol, time.perf_counter() - t0, model.as_dict())
 
 
 def record_touch(result: TouchResult, shape: Any, out: Path, metadata: dict[str, Any]) -> dict:

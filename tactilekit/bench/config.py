@@ -36,6 +36,7 @@ CONFIG_KEYS: dict[str, str] = {
     "arm": "true or false",
     "seed": "an integer >= 0",
     "episode": "an object of episode settings",
+    "sensor": "a sensor preset name or an object of sensor model settings",
 }
 
 #: ExploreConfig fields the benchmark sets itself from its own options.
@@ -70,6 +71,8 @@ def _ok(key: str, v: Any) -> bool:
         return isinstance(v, bool)
     if key == "seed":
         return _is_int(v) and 0 <= v <= 2**32 - 1
+    if key == "sensor":
+        return (isinstance(v, str) and bool(v.strip())) or isinstance(v, dict)
     return isinstance(v, dict)
 
 

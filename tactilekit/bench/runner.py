@@ -18,6 +18,7 @@ from typing import Any
 
 from .. import defaults
 from ..errors import InputError, TactilekitError
+from ..sensor_model import SensorModel
 from ..workers import process_pool, worker_count
 from .store import append_result, check_store, read_store
 
@@ -57,6 +58,8 @@ class BenchConfig:
     # bit in a belief changes the next touch.
     threads_per_trial: int = 1
     episode: dict[str, Any] = field(default_factory=dict)
+    #: sensor model of every trial: a preset name or a mapping (:mod:`tactilekit.sensor_model`)
+    sensor: Any = defaults.DEFAULT_SENSOR
 
     def trial_list(self) -> list[Trial]:
         return [
@@ -103,6 +106,7 @@ def run_trial(trial: Trial, cfg: BenchConfig) -> dict[str, Any]:
         planner=trial.planner,
         trial=trial.trial,
         seed=seed,
+        sensor=cfg.sensor,
     )
     ecfg = ExploreConfig(
         max_interactions=cfg.max_interactions,
@@ -153,6 +157,7 @@ def _check(cfg: BenchConfig) -> None:
     for p in cfg.policies:
         if p not in ("coverage", "spread"):
             raise InputError(f"policy must be 'coverage' or 'spread', got {p!r}")
+    SensorModel.resolve(cfg.sensor)
 
 
 def run_benchmark(
@@ -169,6 +174,17 @@ def run_benchmark(
     if executor == "local":
         workers = worker_count(workers)
     store = read_store(results)
+    sensor = SensorModel.resolve(cfg.sensor).as_dict()
+    # a result recorded with another sensor model (none recorded: the ideal one) is not a
+    # finished trial of this run; resuming over it would mix two experiments in one file
+    ideal = SensorModel.resolve("ideal").as_dict()
+    for r in store.results:
+        if r.get("status") == "ok" and r.get("sensor_model", ideal) != sensor:
+            raise InputError(
+                f"{results} holds results of sensor model"
+                f" {r.get('sensor_model', ideal).get('name')!r}; this run uses"
+                f" {sensor['name']!r}: give it another results file"
+            )
     done = store.done
     trials = cfg.trial_list()
     todo = [t for t in trials if t.key not in done]

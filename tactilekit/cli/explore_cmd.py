@@ -20,6 +20,7 @@ from .common import (
     OutDir,
     Planner,
     Seed,
+    Sensor,
     Units,
     command,
     output_folder,
@@ -46,6 +47,7 @@ def explore(
     ),
     out: OutDir = Path("runs/explore"),
     seed: Seed = 0,
+    sensor: Sensor = defaults.DEFAULT_SENSOR,
 ) -> None:
     """Explore an object by touch until the predicted shape converges.
 
@@ -57,6 +59,9 @@ def explore(
     from ..plugins import get_registry
 
     check_object(object_, units)
+    from ..sensor_model import SensorModel
+
+    SensorModel.resolve(sensor)
     reg = get_registry()
     for kind, name in (
         ("gripper", gripper),
@@ -75,6 +80,7 @@ def explore(
         trial=trial,
         seed=seed,
         units=units,
+        sensor=sensor,
     )
     cfg = ExploreConfig(max_interactions=max_interactions, policy=policy, arm=arm)
 
@@ -89,7 +95,7 @@ def explore(
 
     ui.log(
         f"exploring {object_} with {gripper}, {mode}, {completer}, {planner}"
-        f" ({'arm' if arm else 'floating'}), seed {seed}"
+        f" ({'arm' if arm else 'floating'}), {sensor} sensing, seed {seed}"
     )
     _, summary = run_episode(spec, cfg, out=out, on_interaction=progress)
     data = {k: v for k, v in summary.items() if k != "per_interaction"} | {

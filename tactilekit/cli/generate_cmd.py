@@ -12,6 +12,7 @@ from .common import (
     UI,
     Gripper,
     Seed,
+    Sensor,
     Workers,
     command,
     names,
@@ -35,6 +36,7 @@ def generate(
     categories: str = typer.Option("ball,box,cylinder", "--categories"),
     workers: Workers = 0,
     seed: Seed = 0,
+    sensor: Sensor = defaults.DEFAULT_SENSOR,
 ) -> None:
     """Generate the paper's dataset (resumable: rerun the same command to continue)."""
     from ..data.generate import GenerateConfig, default_workers
@@ -55,6 +57,9 @@ def generate(
     hand = grip.create()
     for m in mode_names:
         reg.create("contact_mode", m).check(hand)
+    from ..sensor_model import SensorModel
+
+    SensorModel.resolve(sensor)
     n_workers = default_workers() if workers == 0 else worker_processes(ui, workers)
     output_folder(out, "dataset folder")
     cfg = GenerateConfig(
@@ -63,6 +68,7 @@ def generate(
         interactions=interactions,
         modes=mode_names,
         gripper=grip.name,
+        sensor=sensor,
     )
     ui.log(f"generating into {out} with {n_workers} worker(s); Ctrl-C keeps finished shards")
     with progress(ui) as bar:

@@ -49,6 +49,8 @@ class GenerateConfig:
     size_range: tuple[float, float] = (0.04, 0.12)
     max_aspect: float = 2.0
     meshes_per_shard: int = 10
+    #: sensor model: a preset name or a mapping of overrides (:mod:`tactilekit.sensor_model`)
+    sensor: Any = defaults.DEFAULT_SENSOR
 
     def shards(self) -> list[tuple[str, int, str, list[int]]]:
         """(split, shard index, category, mesh indices) of every shard, in a fixed order."""
@@ -70,6 +72,7 @@ def _mesh_record(
     cfg: GenerateConfig, split: str, category: str, mesh_id: int, seed: int, gripper, modes
 ) -> MeshRecord:
     from ..geometry.catalogue import random_primitive
+    from ..sensor_model import SensorModel
     from ..sim.scene import make_robot, random_start_pose
     from ..types import TactileCloud
 
@@ -82,7 +85,11 @@ def _mesh_record(
         rotate=True,
         name=f"{split}-{category}-{mesh_id}",
     )
-    robot = make_robot(shape, gripper, arm=False, pedestal=0.0, table=False)
+    # the sensor draws from a stream spawned off the mesh's: the ideal model draws nothing
+    sensor = SensorModel.resolve(cfg.sensor)
+    robot = make_robot(
+        shape, gripper, arm=False, pedestal=0.0, table=False, sensor=sensor, rng=rng.spawn(1)[0]
+    )
     try:
         where = robot.shape
         cloud = TactileCloud()
@@ -148,7 +155,13 @@ def _existing(root: Path, cfg_dict: dict[str, Any], seed: int) -> dict[str, Any]
         return {}
     if old.get("schema_version") != DATASET_SCHEMA_VERSION:
         raise InputError(f"{root} holds a dataset of another schema version; use another --out")
-    if old.get("seed") != seed or old.get("config") != cfg_dict:
+    old_cfg = old.get("config")
+    if isinstance(old_cfg, dict) and "sensor" not in old_cfg:
+        # made before sensor models were recorded: the simulator's sensing was ideal
+        from ..sensor_model import SensorModel
+
+        old_cfg = {**old_cfg, "sensor": SensorModel.resolve("ideal").as_dict()}
+    if old.get("seed") != seed or old_cfg != cfg_dict:
         raise InputError(
             f"{root} holds a dataset made with another seed or config; use another --out"
             " (or the same options to resume it)"
@@ -167,6 +180,11 @@ def generate(
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     cfg_dict = _plain(asdict(cfg))
+    # every parameter of the sensor model, not just the name given: a dataset made with
+    # other sensing is another dataset
+    from ..sensor_model import SensorModel
+
+    cfg_dict["sensor"] = SensorModel.resolve(cfg.sensor).as_dict()
     old = _existing(root, cfg_dict, seed)
     done: dict[str, dict[str, int]] = dict(old.get("counts", {}).get("shards", {}))
     shards = cfg.shards()

@@ -321,6 +321,8 @@ class Explorer:
             "mode": mode.name,
             "contact": inter.contact,
             "status": inter.info.get("status", inter.info.get("approach_status")),
+            # how the approach ended: "contact", "reaimed-contact", "link-contact", ...
+            "approach_status": inter.info.get("approach_status"),
             "duration_s": inter.duration,
         }
 

@@ -30,6 +30,8 @@ class EpisodeSpec:
     trial: int = 0
     seed: int = 0
     units: str = "m"
+    #: sensor model: a preset name or a mapping of overrides (:mod:`tactilekit.sensor_model`)
+    sensor: Any = defaults.DEFAULT_SENSOR
 
 
 def versions() -> dict[str, str]:
@@ -54,8 +56,10 @@ def run_episode(
     """Build everything from ``spec``, run, and (with ``out``) write the episode files."""
     from ..geometry.catalogue import load_object
     from ..plugins import get_registry
+    from ..sensor_model import SensorModel
     from ..sim.scene import make_robot
 
+    sensor = SensorModel.resolve(spec.sensor)
     reg = get_registry()
     shape = load_object(spec.object, units=spec.units)
     gripper = reg.create("gripper", spec.gripper)
@@ -65,7 +69,9 @@ def run_episode(
     planner = reg.create("planner", spec.planner)
     completer = completer or reg.create("completer", spec.completer)
     rng = np.random.default_rng(spec.seed)
-    robot = make_robot(shape, gripper, arm=config.arm)
+    # the sensor's draws get their own stream spawned from the episode's: the ideal model
+    # draws nothing and leaves the episode exactly as it was
+    robot = make_robot(shape, gripper, arm=config.arm, sensor=sensor, rng=rng.spawn(1)[0])
     recorder = None
     try:
         placed = robot.shape  # the simulator's ground truth
@@ -93,6 +99,7 @@ def run_episode(
         "schema_version": SUMMARY_SCHEMA_VERSION,
         "spec": dict(spec.__dict__),
         "config": result.config,
+        "sensor_model": sensor.as_dict(),
         "versions": versions(),
         **result.summary(),
         "per_interaction": result.interactions,

@@ -15,6 +15,11 @@ emulated with distances instead of forces (see ``docs/simulator.md``):
 * approach: conservative advancement along the direction (a rigid translation by ``s``
   changes every distance by at most ``s``, so jumping by ``clearance - skin/2`` can never
   pass through the surface), capped at ``max_jump``; the last steps are sub-millimetre.
+  A taxel counts only once its pressure exceeds the sensor model's threshold. With the
+  model's ``reaim_retries`` above 0 a touch counts when taxels sense: an approach stopped
+  by a link none of whose taxels senses (the thumb base, the rim of the palm) backs off
+  and re-aims, sliding the palm along the surface to bring a taxel over the touched
+  point or rotating it a few degrees about its x axis, and approaches again.
 * closing (torque-limited): each finger group steps its actuator on its own; a step that
   would push the finger inside the object is bisected back to the first touching value.
 * move keeping contact (hybrid force/position control): the commanded motion runs in
@@ -45,6 +50,7 @@ import numpy as np
 
 from ..kinematics import damped_least_squares
 from ..transforms import rotation_about
+from ._pb import p
 from .collision import collisions, hand_distances
 from .sensing import TaxelSensor
 from .world import World
@@ -62,11 +68,14 @@ class Outcome:
         Why the motion had to stop, when it had to (the robot then fails with it).
     travelled : float or None
         An approach's distance to contact, m (None when nothing was touched).
+    reaims : int
+        How many times an approach re-aimed before taxels sensed.
     """
 
     status: str
     failure: str | None = None
     travelled: float | None = None
+    reaims: int = 0
 
 
 #: A motion: yields each step's duration (s), returns how it ended.
@@ -202,18 +211,24 @@ class ForceControl:
 
     # -- distances -----------------------------------------------------------------------
     def clearance(
-        self, links: set[int] | None = None, taxels: np.ndarray | None = None, reach: float = 0.0
+        self,
+        links: set[int] | None = None,
+        taxels: np.ndarray | None = None,
+        reach: float = 0.0,
+        taxel_shift: float = 0.0,
     ) -> tuple[float, float]:
         """Effective clearance of the chosen taxels and links to the object and the table.
 
         ``min(taxel sdf, link distance + skin)``: taxels touch when this is below the skin
         depth, and the rigid links may press up to one skin depth into the object (the
         compliance of skin and object) before it goes negative. Distances beyond
-        ``reach`` may be reported as that bound or more. Both values are m.
+        ``reach`` may be reported as that bound or more. ``taxel_shift`` (m) is added to
+        the taxels' distances (an approach waits for a taxel to pass the pressure
+        threshold). Both values are m.
         """
         mask = self._all_taxels if taxels is None else taxels
         sdf = self.sensor.sdf()
-        obj = float(sdf[mask].min()) if mask.any() else math.inf
+        obj = float(sdf[mask].min()) + taxel_shift if mask.any() else math.inf
         w = self.world
         for link, d in hand_distances(w, w.object_id, reach).items():
             if links is None or link in links:
@@ -235,24 +250,105 @@ class ForceControl:
 
     # -- motions -------------------------------------------------------------------------
     def approach(self, d: np.ndarray, max_distance: float) -> Motion:
-        """Move the palm along the unit ``d`` until a taxel or link touches."""
+        """Move the palm along the unit ``d`` until a taxel (past the sensor model's
+        pressure threshold) or a link touches; with the model's ``reaim_retries``, re-aim
+        while only links without sensing taxels touch.
+
+        Statuses: "contact"; "reaimed-contact" (taxels sense after re-aiming);
+        "link-contact" (the re-aims ran out, or could not move, with only taxel-less
+        links touching; the touch goes on from there); "table"; "no-contact".
+        """
+        retries = self.sensor.model.reaim_retries
+        shift = self.skin - self.sensor.sensing_depth  # 0 for the ideal model
         travelled = 0.0
+        reaims = 0
         half = self.skin / 2
         while True:
-            obj, table = self.clearance(reach=self.max_jump)
+            obj, table = self.clearance(reach=self.max_jump, taxel_shift=shift)
             if obj < self.skin:
-                return Outcome("contact", travelled=travelled)
+                if retries == 0:
+                    return Outcome("contact", travelled=travelled)
+                if self.sensor.sensing().any():
+                    status = "reaimed-contact" if reaims else "contact"
+                    return Outcome(status, travelled=travelled, reaims=reaims)
+                if reaims >= retries:
+                    return Outcome("link-contact", travelled=travelled, reaims=reaims)
+                reaims += 1
+                backed = yield from self._reaim(d, reaims)
+                if backed is None:
+                    return Outcome("link-contact", travelled=travelled, reaims=reaims)
+                travelled -= backed
+                continue
             if table < self.skin:
-                return Outcome("table")
+                return Outcome("table", reaims=reaims)
             remaining = max_distance - travelled
             if remaining <= 1e-12:
-                return Outcome("no-contact")
+                return Outcome("no-contact", reaims=reaims)
             s = min(obj - half, table - half, self.max_jump, remaining)
             why = self.step_palm(_shifted(self.palm_pose(), s * d))
             if why is not None:
                 return Outcome(why, f"approach stopped after {travelled:.4f} m: {why}")
             travelled += s
             yield s / self.linear_speed
+
+    def _touched_point(self) -> np.ndarray | None:
+        """(3,) float64: the object's point nearest the gripper (where a link touches)."""
+        w = self.world
+        pts = p.getClosestPoints(w.hand_id, w.object_id, self.skin, physicsClientId=w.client)
+        if not pts:
+            return None
+        return np.asarray(min(pts, key=lambda pt: pt[8])[6], np.float64)
+
+    def _reaim(
+        self, d: np.ndarray, k: int, backoff: float = 2e-3
+    ) -> Generator[float, None, float | None]:
+        """One re-aim of an approach along ``d`` stopped by a link without sensing taxels.
+
+        Backs off by ``backoff`` (m), then either slides the palm across ``d`` to bring
+        the nearest taxel facing the approach over the touched point (odd ``k``), or
+        rotates the palm by the model's ``reaim_angle`` about its x axis, lifting the
+        touching side (even ``k``, or when the slide would be under a millimetre). A step
+        that touches again ends the re-aim early. Returns the distance backed off along
+        ``d`` (m), or None when the palm could not move.
+        """
+        model = self.sensor.model
+        c = self._touched_point()
+        if c is None:
+            return None
+        if self.step_palm(_shifted(self.palm_pose(), -backoff * d)) is not None:
+            return None
+        yield backoff / self.linear_speed
+        pos = self.sensor.positions()
+        facing = self.sensor.skin_normals() @ d > 0.5
+        cand = pos[facing] if facing.any() else pos
+        diff = c - cand
+        perp = diff - np.outer(diff @ d, d)
+        slide = perp[int(np.argmin(np.linalg.norm(perp, axis=1)))]
+        dist = float(np.linalg.norm(slide))
+        if k % 2 == 1 and dist > 1e-3:
+            dist = min(dist, model.reaim_shift)
+            u = slide / np.linalg.norm(slide)
+            steps = max(1, math.ceil(dist / self.linear_step - 1e-9))
+            for _ in range(steps):
+                if self.step_palm(_shifted(self.palm_pose(), (dist / steps) * u)) is not None:
+                    break
+                yield dist / steps / self.linear_speed
+                if min(self.clearance(reach=self.skin)) < self.skin:
+                    break
+            return backoff
+        P = self.palm_pose()
+        x, o = P[:3, 0], P[:3, 3]
+        # turn the way that moves the touched point back against the approach
+        sign = -1.0 if np.cross(x, c - o) @ d > 0 else 1.0
+        angle = sign * model.reaim_angle
+        steps = max(1, math.ceil(abs(angle) / self.angular_step - 1e-9))
+        for _ in range(steps):
+            if self.step_palm(rotation_about(x, angle / steps, o) @ self.palm_pose()) is not None:
+                break
+            yield abs(angle) / steps / self.angular_speed
+            if min(self.clearance(reach=self.skin)) < self.skin:
+                break
+        return backoff
 
     def close(self, names: list[str]) -> Motion:
         """Close each of the finger groups ``names`` on its own until it touches, stalls or

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import ExecutionError, InputError, UnknownNameError
 from ..interfaces import Arm, Robot
+from ..sensor_model import SensorModel
 from ..types import TactileCloud, TactileFrame, Trajectory
 from . import collision
 from .force_control import ForceControl, Motion, Outcome
@@ -107,6 +108,12 @@ class SimRobot(Robot):
         lost contact before it gives up, m.
     check_arm_collisions : bool
         Stop a motion when the arm would hit the table, the object or itself.
+    sensor_model : SensorModel, str or mapping, optional
+        How the taxels depart from ideal sensing and whether the approach re-aims when a
+        link without taxels touches (:class:`tactilekit.sensor_model.SensorModel`, a
+        preset name or overrides); the ``ideal`` preset when omitted.
+    rng : numpy.random.Generator, optional
+        The sensor model's random draws (seed it from the episode).
     strict : bool
         Raise ExecutionError instead of stopping with a status when a motion cannot be
         executed (out of reach, joint limit, singularity, arm collision).
@@ -142,12 +149,15 @@ class SimRobot(Robot):
         max_push: float = 0.01,
         check_arm_collisions: bool = True,
         strict: bool = False,
+        sensor_model: SensorModel | str | Mapping[str, Any] | None = None,
+        rng: np.random.Generator | None = None,
     ):
         if skin_depth <= 0:
             raise InputError(f"skin_depth must be positive, got {skin_depth}")
         self.world = world
         self.gripper = world.gripper
-        self.sensor = TaxelSensor(world, skin_depth, saturation_depth)
+        model = SensorModel.resolve("ideal" if sensor_model is None else sensor_model)
+        self.sensor = TaxelSensor(world, skin_depth, saturation_depth, model, rng)
         self.control = ForceControl(
             world,
             self.sensor,
@@ -353,6 +363,7 @@ class SimRobot(Robot):
         d = _unit(direction, "approach direction")
         if not max_distance >= 0:
             raise InputError(f"max_distance must be >= 0, got {max_distance}")
+        self.sensor.begin_touch()  # every touch starts with an approach
         return self._run(self.control.approach(d, max_distance)).travelled
 
     def close_until_contact(self, groups: list[str] | None = None) -> dict[str, float]:
@@ -420,4 +431,8 @@ class SimRobot(Robot):
         curl = list(close_groups or [])
         for n in curl:
             self._check_group(n)
-        self._run(self.control.move(t, axis, angle, pivot, curl, keep_palm_contact))
+        self.sensor.begin_motion()
+        try:
+            self._run(self.control.move(t, axis, angle, pivot, curl, keep_palm_contact))
+        finally:
+            self.sensor.end_motion()

@@ -31,10 +31,17 @@ def make_robot(
     gripper: Gripper,
     arm: bool = False,
     pedestal: float = DEFAULT_PEDESTAL,
+    sensor: Any = None,
+    rng: np.random.Generator | None = None,
     **world_options: Any,
 ) -> SimRobot:
-    """A :class:`SimRobot` in a new world with ``shape`` on its post in front of the arm."""
-    return SimRobot(World(shape, gripper, arm=arm, pedestal=pedestal, **world_options))
+    """A :class:`SimRobot` in a new world with ``shape`` on its post in front of the arm.
+
+    ``sensor`` is its sensor model (a :class:`~tactilekit.sensor_model.SensorModel`,
+    preset name or mapping; ``ideal`` when None) and ``rng`` the model's random draws.
+    """
+    world = World(shape, gripper, arm=arm, pedestal=pedestal, **world_options)
+    return SimRobot(world, sensor_model=sensor, rng=rng)
 
 
 def placed(shape: Any, pedestal: float = DEFAULT_PEDESTAL) -> Any:

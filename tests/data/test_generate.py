@@ -21,7 +21,9 @@ TINY = dict(
 
 
 def test_records_hold_ordered_contacts_and_ground_truth(tmp_path):
-    counts = generate(tmp_path, GenerateConfig(**TINY), seed=3)
+    # exact sensing: the contacts are the taxels on the surface (the realistic model's
+    # noise and pose error are checked below)
+    counts = generate(tmp_path, GenerateConfig(**TINY, sensor="ideal"), seed=3)
     assert counts["complete"] and counts["meshes"] == {"train": 2, "val": 0, "test": 1}
     ds = TactileDataset(tmp_path, "train")
     assert len(ds) == 2 * 10  # ten truncation levels per record
@@ -37,6 +39,20 @@ def test_records_hold_ordered_contacts_and_ground_truth(tmp_path):
         assert np.median(d) < 4e-3
     cloud, rec, level = ds.sample(9)
     assert level == pytest.approx(0.9) and len(cloud) < len(rec.cloud)
+
+
+def test_realistic_sensing_is_recorded_and_stays_near_the_surface(tmp_path):
+    from tactilekit.sensor_model import PRESETS
+
+    generate(tmp_path, GenerateConfig(**TINY, sensor="realistic"), seed=3)
+    assert read_manifest(tmp_path)["config"]["sensor"] == PRESETS["realistic"].as_dict()
+    from scipy.spatial import cKDTree
+
+    for rec in TactileDataset(tmp_path, "train").records:
+        d, _ = cKDTree(rec.gt_points).query(rec.cloud.points)
+        assert np.median(d) < 6e-3  # noise 0.5 mm, pose error 1 mm, on 256 samples
+    with pytest.raises(InputError, match="another seed or config"):
+        generate(tmp_path, GenerateConfig(**TINY, sensor="ideal"), seed=3)
 
 
 def test_same_seed_same_data_and_rerun_is_a_no_op(tmp_path):

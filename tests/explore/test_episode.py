@@ -152,7 +152,10 @@ def test_same_seed_same_episode_with_the_arm_and_ompl():
 
 def test_a_first_touch_too_thin_to_complete_starts_over_from_the_next_pose():
     # From above, the grasp closes on box-big's 90 mm top with one or two taxels only.
-    spec = EpisodeSpec(object="box-big", mode="grasp", completer="superquadric", trial=0)
+    # (ideal sensing: the realistic approach re-aims past this thin first touch)
+    spec = EpisodeSpec(
+        object="box-big", mode="grasp", completer="superquadric", trial=0, sensor="ideal"
+    )
     res, summary = run_episode(spec, ExploreConfig(max_interactions=3, **FAST))
     first, second = res.interactions[:2]
     assert "completion_error" in first and first["total_contacts"] < 3

@@ -6,7 +6,8 @@ concern (issue 10); the split reproduced it (touches within 3e-12 m, the episode
 2e-8 m). It was then regenerated once, deliberately, when the gripper loader switched to
 exact cylinders (``URDF_USE_IMPLICIT_CYLINDER``): fingertip taxels feel more (ball-small
 grazing 525 -> 662 contacts). A refactoring that changes what the robot touches fails
-here. The episode
+here. It pins the ``ideal`` sensor model (issue 13: the default of new runs is now
+``realistic``), named explicitly below. The episode
 uses the GPIS completer, whose belief moves smoothly with its input: the superquadric
 fit turns a last-bit change in a contact into a 1e-5 change of the belief. Regenerate it only for a
 deliberate change of behaviour, and say so in the commit::
@@ -43,7 +44,7 @@ def _touch(obj: str, mode: str, arm: bool, direction: np.ndarray, yaw: float):
     start = facing_pose(placed(shape), direction, 0.04, yaw)
     res = touch(
         shape, create("gripper", "inspire"), create("contact_mode", mode), start,
-        np.random.default_rng(7), arm=arm,
+        np.random.default_rng(7), arm=arm, sensor="ideal",
     )  # fmt: skip
     inter = res.interaction
     return inter.frame, inter.trajectory.positions
@@ -54,7 +55,14 @@ def _episode():
     from tactilekit.explore.run import EpisodeSpec, run_episode
 
     res, _ = run_episode(
-        EpisodeSpec(object="box-small", mode="palm-rolling", completer="gpis", seed=1, trial=3),
+        EpisodeSpec(
+            object="box-small",
+            mode="palm-rolling",
+            completer="gpis",
+            seed=1,
+            trial=3,
+            sensor="ideal",
+        ),
         ExploreConfig(max_interactions=3, arm=False, n_points=256),
     )
     return res.cloud
