@@ -196,7 +196,9 @@ def command(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(fn)
     def wrapper(*args: Any, json_: bool = False, quiet: bool = False, debug: bool = False, **kw):
-        return fn(*args, ui=UI(json=json_, quiet=quiet, debug=debug), **kw)
+        ui = UI(json=json_, quiet=quiet, debug=debug)
+        with warnings_as_lines(ui):
+            return fn(*args, ui=ui, **kw)
 
     params = own + extra
     wrapper.__signature__ = sig.replace(parameters=params)  # type: ignore[attr-defined]
@@ -204,6 +206,26 @@ def command(fn: Callable[..., Any]) -> Callable[..., Any]:
     wrapper.__annotations__ = {p.name: p.annotation for p in params}
     del wrapper.__wrapped__  # typer must see the new signature, not fn's
     return handle_errors(wrapper)
+
+
+@contextlib.contextmanager
+def warnings_as_lines(ui: UI) -> Iterator[None]:
+    """Show each Python warning as one ``warning:`` line on stderr (none under --quiet).
+
+    Python's own format is two lines, the second a line of library source code, which
+    reads like the start of a traceback.
+    """
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        kind = "" if category is UserWarning else f"{category.__name__}: "
+        ui.log(f"warning: {kind}{' '.join(str(message).split())}")
+
+    saved = warnings.showwarning
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = saved
 
 
 @contextlib.contextmanager

@@ -291,3 +291,32 @@ def test_config_episode_settings_are_checked_by_type():
     for bad in ('{"planner_time": "2"}', '{"start_direction": [1, 0]}', '{"arm": true}'):
         with pytest.raises(InputError, match="episode"):
             parse_config(f'{{"episode": {bad}}}')
+
+
+# Mesh files ----------------------------------------------------------------------
+
+OBJ_LINES = st.sampled_from(
+    ["v 0 0 0", "v 0.05 0 0", "v 0 0.05 0", "v 0 0 0.05", "v nan 0 0", "v 1e30 0 0",
+     "v a b c", "v 1 2", "f 1 2 3", "f 1 3 4", "f 1 4 2", "f 2 4 3", "f 1 2 99", "f 0 1 2",
+     "f -1 -2 -3", "f 1 1 1", "f 1/1 2/2 3/3", "vn 0 0 1", "o x", "g y", "usemtl m",
+     "mtllib nothere.mtl", "", "# c", "f", "v"]
+)  # fmt: skip
+
+
+@SETTINGS
+@given(
+    lines=st.lists(OBJ_LINES, max_size=16),
+    noise=st.binary(max_size=32),
+    suffix=st.sampled_from([".obj", ".stl", ".ply", ".off"]),
+)
+def test_mesh_reader_answers_a_mesh_or_an_input_error(tmp_path, lines, noise, suffix):
+    from tactilekit.geometry.meshes import load_mesh
+
+    path = tmp_path / f"m{suffix}"
+    path.write_bytes(("\n".join(lines) + "\n").encode() + noise)
+    try:
+        mesh = load_mesh(path)
+    except InputError as exc:
+        assert "\n" not in str(exc).strip()
+        return
+    assert mesh.is_watertight and np.isfinite(mesh.vertices).all()

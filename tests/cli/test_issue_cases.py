@@ -287,3 +287,17 @@ def test_no_pybullet_banner_under_quiet():
         timeout=60,
     )
     assert res.returncode == 0 and "pybullet build time" not in res.stdout + res.stderr
+
+
+def test_a_library_warning_is_one_line_and_quiet_hides_it(capsys):
+    import warnings
+
+    from tactilekit.cli.common import UI, warnings_as_lines
+
+    for quiet in (False, True):
+        with warnings.catch_warnings(), warnings_as_lines(UI(quiet=quiet)):
+            warnings.simplefilter("always")
+            warnings.warn("invalid value\nencountered [x]", RuntimeWarning, stacklevel=1)
+        err = capsys.readouterr().err
+        expected = "" if quiet else "warning: RuntimeWarning: invalid value encountered [x]\n"
+        assert err == expected
