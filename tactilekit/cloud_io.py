@@ -130,6 +130,8 @@ def _read_ply(path: Path) -> dict[str, np.ndarray]:
     return data
 
 
+#: Per-point arrays an NPZ cloud may carry besides points and normals.
+_PER_POINT = ("pressure", "sensor_ids", "taxel_ids", "interaction", "time")
 _ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
 
 
@@ -172,6 +174,14 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
                     f"{path}: '{key}' must be an (n, 3) array of numbers, got {a.shape}"
                     f" of {a.dtype}"
                 )
+    for key in _PER_POINT:  # the other arrays a TactileCloud takes from an NPZ
+        a = d.get(key)
+        if a is None:
+            continue
+        if not isinstance(a, np.ndarray) or a.dtype.kind not in "biuf" or a.ndim != 1:
+            raise InputError(f"{path}: '{key}' must be a 1-D array of numbers, one per point")
+        if len(a) != len(d["points"]):
+            raise InputError(f"{path}: {len(a)} '{key}' values for {len(d['points'])} points")
     if "normals" in d and len(d["normals"]) != len(d["points"]):
         raise InputError(f"{path}: {len(d['normals'])} normals for {len(d['points'])} points")
     return d
