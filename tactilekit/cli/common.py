@@ -171,6 +171,10 @@ Sensor = Annotated[
         " (RH56 threshold, noise, dropout, pose error, latency, estimated normals).",
     ),
 ]
+#: Most points one completion may predict: far beyond any tactile object's needs, and
+#: samples x points stays within the 2 GB a command may use.
+MAX_POINTS, MAX_SAMPLES = 100_000, 64
+Points = Annotated[int, typer.Option("--points", min=16, max=MAX_POINTS, help="Points to predict.")]
 OutDir = Annotated[Path, typer.Option("--out", help="Output directory.")]
 Workers = Annotated[
     int,

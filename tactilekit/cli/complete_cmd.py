@@ -12,8 +12,11 @@ from rich.table import Table
 from .. import defaults
 from ..hookspecs import hookimpl
 from .common import (
+    MAX_POINTS,
+    MAX_SAMPLES,
     UI,
     Completer,
+    Points,
     Seed,
     command,
     output_path,
@@ -28,8 +31,10 @@ def complete(
     input: Path = typer.Argument(..., help="Tactile cloud: PLY (x y z, optional nx ny nz) or NPZ."),
     out: Path = typer.Option(Path("pred.ply"), "--out", "-o", help="Output .ply or .npz."),
     completer: Completer = defaults.DEFAULT_COMPLETER,
-    points: int = typer.Option(2048, "--points", min=16, help="Points to predict."),
-    samples: int = typer.Option(1, "--samples", min=1, help="Samples drawn in one batch."),
+    points: Points = 2048,
+    samples: int = typer.Option(
+        1, "--samples", min=1, max=MAX_SAMPLES, help="Samples drawn in one batch."
+    ),
     seed: Seed = 0,
 ) -> None:
     """Complete a sparse tactile cloud into a dense shape (normals estimated if missing)."""
@@ -42,6 +47,11 @@ def complete(
 
     # Everything the user gave is checked before the model loads or runs.
     get_registry().get("completer", completer)
+    if points * samples > MAX_POINTS * 8:
+        raise InputError(
+            f"--points {points} x --samples {samples} is more than {MAX_POINTS * 8} points"
+            " in one batch; draw fewer samples or points"
+        )
     if out.suffix.lower() not in CLOUD_SUFFIXES:
         raise InputError(f"--out {out}: unsupported point-cloud format; use .ply or .npz")
     cloud = read_cloud(input)
@@ -88,7 +98,7 @@ def eval_completion(
     ),
     split: str = typer.Option("test", "--split", help="Dataset split."),
     limit: int = typer.Option(None, "--limit", min=1, help="Evaluate at most N samples."),
-    points: int = typer.Option(2048, "--points", min=16),
+    points: Points = 2048,
     threshold_mm: float = typer.Option(5.0, "--threshold-mm", help="F-score distance, mm."),
     out: Path = typer.Option(None, "--out", "-o", help="Write results (JSON) here."),
     seed: Seed = 0,

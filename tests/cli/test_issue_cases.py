@@ -151,6 +151,12 @@ CASES = [
     Case("report_only_corrupt_lines",
          lambda f: ["report", str(FUZZ / "jsonl_only_corrupt.jsonl"), "--out", f.out("rep")], 2,
          "all 3 non-empty line(s) are corrupt"),
+    # Sizes bounded so no option can take a command past 2 GB
+    Case("complete_points_too_many", lambda f: ["complete", f.cloud(), "--points", "1000000"],
+         2, "'--points'"),
+    Case("complete_batch_too_big",
+         lambda f: ["complete", f.cloud(), "--points", "100000", "--samples", "64"], 2,
+         "more than 800000 points in one batch"),
     # Devices and FIFOs: refused by what they are, never read (no hang, no memory)
     Case("complete_dev_zero", lambda f: ["complete", "/dev/zero"], 2, "is a device"),
     Case("config_dev_zero", lambda f: [*BENCH, "--config", "/dev/zero"], 2, "is a device"),
@@ -176,8 +182,9 @@ def test_catalogue_ids_are_unique_and_counted():
     ids = [c.id for c in CASES]
     assert len(ids) == len(set(ids))
     doc = (Path(__file__).resolve().parents[2] / "docs" / "reliability.md").read_text()
-    missing = [i for i in ids if i not in doc]
+    missing = [i for i in ids if f"`{i}`" not in doc]
     assert not missing, f"docs/reliability.md lacks rows for {missing}"
+    assert f"{len(CASES)} cases, each a row" in doc, "the count in docs/reliability.md"
 
 
 def test_complete_out_is_input_leaves_the_input(tmp_path):
