@@ -38,6 +38,11 @@ def npz_bytes(**arrays: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _member(name: str) -> zipfile.ZipInfo:
+    # a fixed date, so rewriting the corpus gives the same bytes
+    return zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+
+
 def main() -> None:
     files: dict[str, bytes | str] = {
         # PLY point clouds (tactilekit complete)
@@ -80,7 +85,7 @@ def main() -> None:
     }
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
-        zf.writestr("points.npy", b"not an npy array at all")
+        zf.writestr(_member("points.npy"), b"not an npy array at all")
     files["npz_member_not_npy.npz"] = buf.getvalue()
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w"):
@@ -90,7 +95,7 @@ def main() -> None:
     np.save(buf, np.array([{"a": 1}] * 3, dtype=object), allow_pickle=True)
     obj = io.BytesIO()
     with zipfile.ZipFile(obj, "w") as zf:
-        zf.writestr("points.npy", buf.getvalue())
+        zf.writestr(_member("points.npy"), buf.getvalue())
     files["npz_object_points.npz"] = obj.getvalue()
     # OBJ meshes (tactilekit objects show)
     files |= {
@@ -108,6 +113,8 @@ def main() -> None:
         "mcap_empty.mcap": b"",
         "mcap_random_bytes.mcap": RNG.bytes(256),
         "mcap_text.mcap": "hello, not a recording\n",
+        # a run killed before its first flush: read as an empty cut recording (exit 0)
+        "ok_mcap_cut_before_first_chunk.mcap": b"\x89MCAP0\r\n",
     }
     # JSONL results stores (tactilekit report)
     good = {"schema_version": 1, "key": "k", "status": "ok"}
