@@ -19,7 +19,8 @@ emulated with distances instead of forces (see ``docs/simulator.md``):
   model's ``reaim_retries`` above 0 a touch counts when taxels sense: an approach stopped
   by a link none of whose taxels senses (the thumb base, the rim of the palm) backs off
   and re-aims, sliding the palm along the surface to bring a taxel over the touched
-  point or rotating it a few degrees about its x axis, and approaches again.
+  point or rotating it a few degrees about its x axis, and approaches again; one that
+  meets the table or the object's post first slides away from it and goes on.
 * closing (torque-limited): each finger group steps its actuator on its own; a step that
   would push the finger inside the object is bisected back to the first touching value.
 * move keeping contact (hybrid force/position control): the commanded motion runs in
@@ -280,7 +281,15 @@ class ForceControl:
                 travelled -= backed
                 continue
             if table < self.skin:
-                return Outcome("table", reaims=reaims)
+                if reaims >= retries:
+                    return Outcome("table", reaims=reaims)
+                # the table or the object's post came first: slide away from it
+                reaims += 1
+                backed = yield from self._clear_table(d)
+                if backed is None:
+                    return Outcome("table", reaims=reaims)
+                travelled -= backed
+                continue
             remaining = max_distance - travelled
             if remaining <= 1e-12:
                 return Outcome("no-contact", reaims=reaims)
@@ -291,13 +300,43 @@ class ForceControl:
             travelled += s
             yield s / self.linear_speed
 
-    def _touched_point(self) -> np.ndarray | None:
-        """(3,) float64: the object's point nearest the gripper (where a link touches)."""
+    def _touched_point(self, body: int | None = None) -> np.ndarray | None:
+        """(3,) float64: the point of ``body`` (the object by default) nearest the
+        gripper, where a link touches it."""
         w = self.world
-        pts = p.getClosestPoints(w.hand_id, w.object_id, self.skin, physicsClientId=w.client)
+        body = w.object_id if body is None else body
+        pts = p.getClosestPoints(w.hand_id, body, self.skin, physicsClientId=w.client)
         if not pts:
             return None
         return np.asarray(min(pts, key=lambda pt: pt[8])[6], np.float64)
+
+    def _clear_table(
+        self, d: np.ndarray, backoff: float = 2e-3
+    ) -> Generator[float, None, float | None]:
+        """Back off an approach along ``d`` that met the table (or the object's post) and
+        slide the palm across ``d`` away from the touched point, by the model's
+        ``reaim_shift``. Returns the distance backed off (m), or None when there is no
+        way across (``d`` points at the table itself) or the palm could not move."""
+        c = self._touched_point(self.world.table_id)
+        if c is None:
+            return None
+        away = self.palm_pose()[:3, 3] - c
+        away -= (away @ d) * d
+        if np.linalg.norm(away) < 1e-3:
+            return None
+        u = away / np.linalg.norm(away)
+        if self.step_palm(_shifted(self.palm_pose(), -backoff * d)) is not None:
+            return None
+        yield backoff / self.linear_speed
+        dist = self.sensor.model.reaim_shift
+        steps = max(1, math.ceil(dist / self.linear_step - 1e-9))
+        for _ in range(steps):
+            if self.step_palm(_shifted(self.palm_pose(), (dist / steps) * u)) is not None:
+                break
+            yield dist / steps / self.linear_speed
+            if min(self.clearance(reach=self.skin)) < self.skin:
+                break
+        return backoff
 
     def _reaim(
         self, d: np.ndarray, k: int, backoff: float = 2e-3

@@ -240,3 +240,62 @@ def test_touch_records_its_sensor_model():
     s = res.summary()
     assert s["sensor_model"] == PRESETS["realistic"].as_dict()
     assert s["approach_status"] == "reaimed-contact" and s["contacts"] > 0
+
+
+def test_an_approach_that_meets_the_post_first_slides_away_and_finds_the_object():
+    from tactilekit.sim.scene import facing_pose
+
+    # from 20 deg below ball-small's centre, fingers down: the post is in the way
+    d = np.array([-np.cos(np.deg2rad(20)), 0.0, -np.sin(np.deg2rad(20))])
+    for sensor, status in (("ideal", "table"), ({"reaim_retries": 3}, "reaimed-contact")):
+        robot = _robot("ball-small", sensor)
+        try:
+            start = facing_pose(robot.shape, d, 0.04, np.pi)
+            robot.reset_palm_pose(start)
+            robot.approach_until_contact(start[:3, 2], 0.15)
+            assert robot.status == status
+            assert (len(robot.read_tactile()) > 0) == (status == "reaimed-contact")
+        finally:
+            robot.close()
+
+
+def test_a_benchmark_never_resumes_over_results_of_another_sensor_model(tmp_path):
+    from tactilekit.bench.runner import BenchConfig, run_benchmark
+    from tactilekit.bench.store import append_result
+
+    results = tmp_path / "results.jsonl"
+    # a result from before sensor models were recorded: the ideal simulator's
+    append_result(results, {"key": "ball-small|grasp-release|0", "status": "ok"})
+    cfg = BenchConfig(objects=("ball-small",), modes=("grasp-release",), trials=(0,))
+    with pytest.raises(InputError, match="sensor model 'ideal'; this run uses 'realistic'"):
+        run_benchmark(results, cfg)
+    with pytest.raises(InputError, match="unknown sensor preset"):
+        run_benchmark(tmp_path / "other.jsonl", BenchConfig(objects=("ball-small",), sensor="x"))
+
+
+@pytest.mark.parametrize("command", ["touch", "explore", "generate", "benchmark"])
+def test_an_unknown_sensor_preset_is_one_line_exit_2(command, tmp_path):
+    from typer.testing import CliRunner
+
+    from tactilekit.cli import build_app
+
+    out = "--results" if command == "benchmark" else "--out"
+    target = tmp_path / ("r.jsonl" if command == "benchmark" else "o")
+    res = CliRunner().invoke(build_app(), [command, "--sensor", "perfect", out, str(target)])
+    assert res.exit_code == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "unknown sensor preset 'perfect'" in lines[0]
+    assert not target.exists()
+
+
+def test_touch_json_carries_the_sensor_model(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from tactilekit.cli import build_app
+
+    args = ["touch", "--object", "box-small", "--out", str(tmp_path), "--json"]
+    res = CliRunner().invoke(build_app(), [*args, "--sensor", "ideal"])
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["sensor_model"] == PRESETS["ideal"].as_dict()
