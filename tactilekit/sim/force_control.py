@@ -328,15 +328,30 @@ class ForceControl:
         if self.step_palm(_shifted(self.palm_pose(), -backoff * d)) is not None:
             return None
         yield backoff / self.linear_speed
-        dist = self.sensor.model.reaim_shift
-        steps = max(1, math.ceil(dist / self.linear_step - 1e-9))
-        for _ in range(steps):
-            if self.step_palm(_shifted(self.palm_pose(), (dist / steps) * u)) is not None:
-                break
-            yield dist / steps / self.linear_speed
-            if min(self.clearance(reach=self.skin)) < self.skin:
-                break
+        yield from self._reposition(self.sensor.model.reaim_shift * u)
         return backoff
+
+    def _reposition(
+        self, t: np.ndarray, axis: np.ndarray | None = None, angle: float = 0.0
+    ) -> Generator[float, None, None]:
+        """Move the palm by ``t`` (m) and rotate it by ``angle`` (rad) about ``axis``
+        through its origin, in small steps, up to the first step that touches anything
+        (or that the arm cannot make)."""
+        tl = float(np.linalg.norm(t))
+        steps = max(
+            1,
+            math.ceil(tl / self.linear_step - 1e-9),
+            math.ceil(abs(angle) / self.angular_step - 1e-9),
+        )
+        for _ in range(steps):
+            P = self.palm_pose()
+            D = np.eye(4) if axis is None else rotation_about(axis, angle / steps, P[:3, 3])
+            D[:3, 3] += t / steps
+            if self.step_palm(D @ P) is not None:
+                return
+            yield max(tl / steps / self.linear_speed, abs(angle) / steps / self.angular_speed)
+            if min(self.clearance(reach=self.skin)) < self.skin:
+                return
 
     def _reaim(
         self, d: np.ndarray, k: int, backoff: float = 2e-3
@@ -365,28 +380,13 @@ class ForceControl:
         slide = perp[int(np.argmin(np.linalg.norm(perp, axis=1)))]
         dist = float(np.linalg.norm(slide))
         if k % 2 == 1 and dist > 1e-3:
-            dist = min(dist, model.reaim_shift)
-            u = slide / np.linalg.norm(slide)
-            steps = max(1, math.ceil(dist / self.linear_step - 1e-9))
-            for _ in range(steps):
-                if self.step_palm(_shifted(self.palm_pose(), (dist / steps) * u)) is not None:
-                    break
-                yield dist / steps / self.linear_speed
-                if min(self.clearance(reach=self.skin)) < self.skin:
-                    break
+            yield from self._reposition(slide * (min(dist, model.reaim_shift) / dist))
             return backoff
         P = self.palm_pose()
         x, o = P[:3, 0], P[:3, 3]
         # turn the way that moves the touched point back against the approach
         sign = -1.0 if np.cross(x, c - o) @ d > 0 else 1.0
-        angle = sign * model.reaim_angle
-        steps = max(1, math.ceil(abs(angle) / self.angular_step - 1e-9))
-        for _ in range(steps):
-            if self.step_palm(rotation_about(x, angle / steps, o) @ self.palm_pose()) is not None:
-                break
-            yield abs(angle) / steps / self.angular_speed
-            if min(self.clearance(reach=self.skin)) < self.skin:
-                break
+        yield from self._reposition(np.zeros(3), x, sign * model.reaim_angle)
         return backoff
 
     def close(self, names: list[str]) -> Motion:
