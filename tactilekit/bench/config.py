@@ -114,9 +114,7 @@ def _check_episode(source: str, episode: dict[str, Any]) -> dict[str, Any]:
         else:
             ok = isinstance(v, type(default))
         if not ok:
-            raise InputError(
-                f"config {source}: episode.{key} must be like {default!r}, got {v!r}"
-            )
+            raise InputError(f"config {source}: episode.{key} must be like {default!r}, got {v!r}")
         out[key] = v
     from ..explore.episode import ExploreConfig
 

@@ -66,6 +66,8 @@ def load_mesh(path: str | Path, units: str = "m") -> trimesh.Trimesh:
         raise InputError(f"mesh file is empty (0 bytes): {path}")
 
     mesh = _read(path, suffix)
+    if mesh.vertices.ndim != 2 or mesh.vertices.shape[1] != 3:  # OBJ "v 1 2" lines
+        raise InputError(f"mesh {path.name}: vertices need x, y and z, found {mesh.vertices.shape}")
     if len(mesh.faces) == 0:
         raise InputError(f"mesh {path.name} has no faces (a point cloud or an empty file?)")
     if not np.isfinite(mesh.vertices).all():

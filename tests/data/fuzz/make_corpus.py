@@ -107,6 +107,8 @@ def main() -> None:
         "obj_nan_vertex.obj": "v nan 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\n"
         "f 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n",
         "obj_text.obj": "this is not a mesh\n" * 10,
+        # found by the mesh property test: trimesh read (3, 2) vertices, then raised
+        "obj_vertex_two_coordinates.obj": "v 0 0 0\nv 0 0 0\nv 1 2\nf 1 2 3\n",
     }
     # MCAP recordings (tactilekit record show)
     files |= {
