@@ -208,6 +208,15 @@ class Arm(ABC):
         starts). The arm is left where it was.
         """
 
+    def is_valid_fast(self, q: np.ndarray, hand_object: bool = True) -> np.ndarray:
+        """(k,) bool: a faster, conservative :meth:`is_valid` for a planner's many checks.
+
+        It may call a free configuration colliding, never a colliding one free;
+        planners keep :meth:`is_valid` for the final check of the path they return.
+        The default is :meth:`is_valid` itself (an arm with a faster model overrides it).
+        """
+        return self.is_valid(q, hand_object)
+
     def valid_ik(self, palm_pose: np.ndarray) -> np.ndarray:
         """Collision-free joints (j,) for the palm at ``palm_pose : (4, 4)``, nearest the
         current ones.
@@ -612,6 +621,10 @@ class PlanningProblem:
         ``time_limit``, does not depend on the machine's speed or load, so a seeded
         query gives the same answer everywhere. When set, ``time_limit`` is only a
         safety net. None: the time limit alone bounds the search.
+    is_valid_fast : callable, optional
+        A conservative ``is_valid`` (it may reject a free state, never accept a
+        colliding one), batched and faster, for the search and the shortcutting; the
+        path returned is still checked with ``is_valid``. None: ``is_valid`` throughout.
     """
 
     joint_names: tuple[str, ...]
@@ -624,6 +637,7 @@ class PlanningProblem:
     resolution: float = 0.01
     seed: int | None = None
     max_checks: int | None = None
+    is_valid_fast: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 @dataclass

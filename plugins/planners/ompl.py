@@ -4,9 +4,16 @@ OMPL checks motions at a resolution that is a fraction of the space's extent and
 seen cutting through obstacles at its default, so the resolution is set from the
 problem and the simplified path is checked again densely before it is returned.
 
-With ``PlanningProblem.max_checks`` the search ends after that many validity checks
-(looked at once per planner iteration) instead of at a deadline, so a seeded query
-gives the same path on any machine under any load.
+Motions (the planner's edges and the shortcuts of the simplification) are checked by a
+motion validator that densifies the segment at ``problem.resolution`` and checks all
+its states in one batched call, with ``problem.is_valid_fast`` (a conservative model,
+e.g. the simulator's spheres) where the problem has one; states the fast model rejects
+near the start or the goal, where the palm is close to the object by design, are asked
+to the exact ``is_valid``. The returned path is always checked with ``is_valid``.
+
+With ``PlanningProblem.max_checks`` the search ends after that many checked states
+(batched or not, each counts; looked at once per planner iteration) instead of at a
+deadline, so a seeded query gives the same path on any machine under any load.
 """
 
 from __future__ import annotations
@@ -25,6 +32,58 @@ PLANNERS = ("RRTConnect", "RRT", "RRTstar", "PRM", "PRMstar", "KPIECE1", "BKPIEC
 
 #: Shortcut tries of the path simplification (each checks one straight segment).
 SHORTCUTS = 24
+#: Planners whose motion checks go through the batched validator (the others ask for
+#: the last valid state of a motion, which the validator does not compute).
+BATCHED = ("RRTConnect", "RRT", "RRTstar", "PRM", "PRMstar")
+#: States the fast model rejects within this max-norm distance of the start or the goal
+#: (rad) are asked to the exact checker: both sit close to the object by design.
+NEAR_ENDS = 0.3
+
+
+class _Checker:
+    """Batched validity of a query: the fast model, exact near the ends; counts states."""
+
+    def __init__(self, problem: PlanningProblem):
+        self.problem = problem
+        self.fast = problem.is_valid_fast
+        self.ends = np.stack([np.asarray(problem.start, float), np.asarray(problem.goal, float)])
+        self.checks = 0
+
+    def __call__(self, Q: np.ndarray) -> np.ndarray:
+        if not len(Q):
+            return np.ones(0, bool)
+        self.checks += len(Q)
+        pr = self.problem
+        if self.fast is None:
+            return np.asarray(pr.is_valid(Q), bool)
+        ok = np.asarray(self.fast(Q), bool).copy()
+        near = np.abs(Q[:, None] - self.ends[None]).max(axis=2).min(axis=1) < NEAR_ENDS
+        redo = np.flatnonzero(~ok & near)
+        if len(redo):
+            ok[redo] = np.asarray(pr.is_valid(Q[redo]), bool)
+        return ok
+
+
+def _motion_validator(si, checker: _Checker, j: int, resolution: float):
+    """An OMPL MotionValidator checking a whole segment in one batched call."""
+    from ompl import base as ob
+
+    class BatchedMotionValidator(ob.MotionValidator):
+        def checkMotion(self, s1, s2, *rest) -> bool:
+            a = np.fromiter((s1[i] for i in range(j)), np.float64, j)
+            b = np.fromiter((s2[i] for i in range(j)), np.float64, j)
+            n = int(np.ceil(np.abs(b - a).max() / resolution))
+            if n < 1:
+                return True
+            # the states after s1 up to and including s2 (s1 was checked when added):
+            # a spread of about eight first, the rest only when those are free, so a
+            # blocked segment costs about as few checks as OMPL's own bisection
+            Q = a + (b - a) * (np.arange(1, n + 1)[:, None] / n)
+            first = np.zeros(n, bool)
+            first[np.linspace(0, n - 1, min(n, 8)).astype(int)] = True
+            return bool(checker(Q[first]).all() and checker(Q[~first]).all())
+
+    return BatchedMotionValidator(si)
 
 
 def _quiet() -> None:
@@ -92,19 +151,20 @@ class OMPLPlanner(Planner):
         space.setBounds(bounds)
         ss = og.SimpleSetup(space)
 
-        checks = 0
+        checker = _Checker(problem)
 
         def valid(state) -> bool:
-            nonlocal checks
-            checks += 1
             q = np.fromiter((state[i] for i in range(j)), np.float64, j)
-            return bool(problem.is_valid(q[None])[0])
+            return bool(checker(q[None])[0])
 
         ss.setStateValidityChecker(valid)
         si = ss.getSpaceInformation()
         si.setStateValidityCheckingResolution(
             min(0.5, problem.resolution / max(space.getMaximumExtent(), 1e-9))
         )
+        if self.algorithm in BATCHED:
+            validator = _motion_validator(si, checker, j, problem.resolution)
+            si.setMotionValidator(validator)
         start, goal = space.allocState(), space.allocState()
         for i in range(j):
             start[i] = float(problem.start[i])
@@ -120,7 +180,7 @@ class OMPLPlanner(Planner):
         spent = 0
 
         def stop() -> bool:
-            return (budget is not None and checks - spent >= budget) or (
+            return (budget is not None and checker.checks - spent >= budget) or (
                 time.perf_counter() >= deadline
             )
 
@@ -128,7 +188,7 @@ class OMPLPlanner(Planner):
         for _ in range(self.attempts):
             if time.perf_counter() >= deadline:
                 break
-            spent = checks  # each attempt gets the whole budget
+            spent = checker.checks  # each attempt gets the whole budget
             solved = ss.solve(ob.PlannerTerminationCondition(stop))
             if not (solved and ss.haveExactSolutionPath()):
                 status = "timeout" if budget is None else "budget"
@@ -145,10 +205,10 @@ class OMPLPlanner(Planner):
             path = np.array([[s[i] for i in range(j)] for s in states])
             if first_invalid(problem, path) is None:
                 traj = time_parametrize(problem.joint_names, path)
-                return PlanResult(traj, "exact", time.perf_counter() - t0, checks)
+                return PlanResult(traj, "exact", time.perf_counter() - t0, checker.checks)
             status = "invalid-path"
             ss.clear()
-        return PlanResult(None, status, time.perf_counter() - t0, checks)
+        return PlanResult(None, status, time.perf_counter() - t0, checker.checks)
 
 
 @hookimpl

@@ -284,6 +284,7 @@ class Explorer:
             time_limit=self.cfg.planner_time,
             seed=seed,
             max_checks=self.cfg.planner_checks,
+            is_valid_fast=arm.is_valid_fast,
         )
 
     def _execute(self, trajectory: Trajectory) -> None:

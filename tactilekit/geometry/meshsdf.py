@@ -471,6 +471,15 @@ class MeshSDF:
         return d2, closest, face, region
 
     # -- queries ----------------------------------------------------------------------
+    @property
+    def grid_values(self) -> NDArray:
+        """(nx * ny * nz,) float64, read-only: the grid's node distances, C order over
+        :attr:`shape` from :attr:`origin` at :attr:`spacing` (exact in the band around
+        the surface, closest-point-transform distances beyond)."""
+        v = self._values.view()
+        v.flags.writeable = False
+        return v
+
     def query(
         self, points: NDArray, normals: bool = False, exact: bool = False
     ) -> tuple[NDArray, NDArray | None]:

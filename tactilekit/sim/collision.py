@@ -2,7 +2,9 @@
 
 Everything here asks pybullet's closest-point queries about the world's current
 configuration; :func:`is_valid` moves the arm through a batch of configurations and puts
-it back. The checks, pair by pair, are in :func:`collisions`.
+it back. The checks, pair by pair, are in :func:`collisions`. The sphere model of
+:mod:`.spheres` answers the same questions conservatively for whole batches at once;
+:func:`is_valid` can take it as a screen.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from ._pb import p
 from .arm import MOUNT_LINK, TABLE_EXEMPT_LINKS, self_collision_pairs
 
 if TYPE_CHECKING:
+    from .spheres import SphereModel
     from .world import World
 
 
@@ -86,7 +89,11 @@ def collisions(world: World, margin: float = 0.0, hand_object: bool = True) -> l
 
 
 def is_valid(
-    world: World, q: np.ndarray, margin: float = 0.0, hand_object: bool = True
+    world: World,
+    q: np.ndarray,
+    margin: float = 0.0,
+    hand_object: bool = True,
+    screen: SphereModel | None = None,
 ) -> np.ndarray:
     """Batched validity for a planner: within joint limits and collision-free.
 
@@ -103,6 +110,9 @@ def is_valid(
         Clearance below which a pair counts as colliding, m.
     hand_object : bool
         Count gripper-object contact as a collision (True for free-space motion).
+    screen : SphereModel, optional
+        A conservative model of this world: what it calls free is free (it is not
+        asked to pybullet), the rest is. The same answers, faster where much is free.
 
     Returns
     -------
@@ -116,8 +126,12 @@ def is_valid(
         Q = Q[None]
     if Q.ndim != 2 or Q.shape[1] != 6:
         raise InputError(f"configurations must have shape (k, 6), got {np.shape(q)}")
-    inside = np.all((Q >= arm.lower - 1e-9) & (Q <= arm.upper + 1e-9), axis=1)
+    with np.errstate(invalid="ignore"):  # NaN joints are outside: invalid
+        inside = np.all((Q >= arm.lower - 1e-9) & (Q <= arm.upper + 1e-9), axis=1)
     out = np.zeros(len(Q), bool)
+    if screen is not None and inside.any():
+        out[inside] = screen.check(Q[inside], hand_object, margin)
+        inside &= ~out
     q0 = arm.q.copy()
     try:
         for i in np.flatnonzero(inside):

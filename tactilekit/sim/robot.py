@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from . import collision
 from .force_control import ForceControl, Motion, Outcome
 from .sensing import SATURATION_DEPTH, SKIN_DEPTH, TaxelSensor
 from .world import World, _moved
+
+if TYPE_CHECKING:
+    from .spheres import SphereModel
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +66,7 @@ class SimArm(Arm):
         self.joint_names = tuple(world.arm.joint_names)
         self.lower = self.kinematics.lower.copy()
         self.upper = self.kinematics.upper.copy()
+        self._spheres = None
 
     def joint_positions(self) -> np.ndarray:
         """(6,) float64: the arm's joints now, rad."""
@@ -79,9 +83,27 @@ class SimArm(Arm):
         return self.kinematics.ik_candidates(palm_pose, num_retries=64)
 
     def is_valid(self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0) -> np.ndarray:
-        """(k,) bool for ``q : (k, 6)``: :func:`tactilekit.sim.collision.is_valid`;
-        ``margin`` (m) counts near misses as collisions."""
-        return collision.is_valid(self.world, q, margin, hand_object)
+        """(k,) bool for ``q : (k, 6)``: :func:`tactilekit.sim.collision.is_valid`'s
+        answers; ``margin`` (m) counts near misses as collisions. The sphere model
+        clears what it can first, pybullet checks only the rest."""
+        return collision.is_valid(self.world, q, margin, hand_object, screen=self.spheres)
+
+    def is_valid_fast(
+        self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0
+    ) -> np.ndarray:
+        """(k,) bool: the sphere model alone (:class:`tactilekit.sim.spheres.SphereModel`),
+        about 10x faster than :meth:`is_valid`; conservative, so it may reject a free
+        configuration near an obstacle (within a few mm), never accept a colliding one."""
+        return self.spheres.check(q, hand_object, margin)
+
+    @property
+    def spheres(self) -> SphereModel:
+        """The sphere model of this arm and gripper (built on first use)."""
+        if self._spheres is None:
+            from .spheres import SphereModel
+
+            self._spheres = SphereModel(self.world)
+        return self._spheres
 
 
 class SimRobot(Robot):

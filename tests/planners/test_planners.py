@@ -154,3 +154,62 @@ def test_ompl_check_budget_bounds_the_work_of_an_impossible_query():
     assert calls < 2 * 500 * 1.5
     # The same work to the check under another load, where a time limit would not be.
     assert run(np.random.default_rng(1)) == (status, calls)
+
+
+def test_ompl_searches_on_the_fast_check_in_batches_and_ends_on_the_exact_one():
+    """The fast (conservative) check takes the search's many states, whole segments at a
+    time; the exact one checks the returned path, and a fast check that lets a bad
+    path through cannot make the planner return it."""
+    start, goal = -np.ones(6), np.ones(6)
+    free = sphere_obstacle(np.zeros(6), 1.0)
+    exact_calls, fast_batches = [], []
+
+    def exact(q):
+        exact_calls.append(len(q))
+        return free(q)
+
+    def fast(q):  # conservative: a bigger obstacle
+        fast_batches.append(len(q))
+        return sphere_obstacle(np.zeros(6), 1.1)(q)
+
+    problem = six_joint_problem(
+        exact, start, goal, time_limit=5.0, resolution=0.02, seed=3, max_checks=20000,
+        is_valid_fast=fast,
+    )  # fmt: skip
+    res = create("planner", "ompl").plan(problem)
+    assert res.ok, res.status
+    assert first_invalid(six_joint_problem(free, start, goal), res.trajectory.positions) is None
+    assert max(fast_batches) > 1
+    # exact: the start, the goal and the final path, densely, once
+    assert exact_calls[:2] == [1, 1] and len(exact_calls) == 3
+    assert exact_calls[2] == len(densify(res.trajectory.positions, 0.02))
+    # the budget counts states, batched or not
+    assert res.checks == sum(fast_batches)
+
+    def optimistic(q):  # wrong: sees no obstacle at all
+        return np.ones(len(q), bool)
+
+    bad = six_joint_problem(
+        free, start, goal, time_limit=5.0, resolution=0.02, seed=3, max_checks=2000,
+        is_valid_fast=optimistic,
+    )  # fmt: skip
+    res = create("planner", "ompl").plan(bad)
+    assert not res.ok and res.status == "invalid-path"
+
+
+def test_ompl_batched_query_is_reproducible():
+    start, goal = -np.ones(6), np.ones(6)
+    free = sphere_obstacle(np.zeros(6), 1.0)
+
+    def path():
+        problem = six_joint_problem(
+            free, start, goal, time_limit=5.0, resolution=0.02, seed=5, max_checks=20000,
+            is_valid_fast=sphere_obstacle(np.zeros(6), 1.05),
+        )  # fmt: skip
+        res = create("planner", "ompl").plan(problem)
+        assert res.ok, res.status
+        return res.trajectory.positions, res.checks
+
+    (a, na), (b, nb) = path(), path()
+    np.testing.assert_array_equal(a, b)
+    assert na == nb

@@ -1,0 +1,175 @@
+"""Batched validity on the sphere model against pybullet's exact check, one core.
+
+On random arm configurations near the object (around IK solutions of palm poses from
+2 cm inside to 3 cm outside its bounding sphere, joints jittered by 0.15 rad), split
+over four objects (two primitives, a tilted one pybullet holds as a hull, a non-convex
+mesh), prints for each: the sphere model's and pybullet's configurations per second and
+their ratio (measured in the same run), how many configurations the spheres call free
+that pybullet finds colliding (must be 0), and the false-positive rate (pybullet-free
+configurations the spheres call colliding). With ``--episodes`` it also runs short arm
+episodes with and without the sphere model and prints the median and p95 of the
+decision step's validity, planning and total times.
+
+    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_validity.py [-n 100000]
+        [--episodes 3] [--json]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse
+import json
+import time
+
+import numpy as np
+from _common import best_time
+
+OBJECTS = ("ball-small", "box-big", "cylinder-dr", "lumpy-mesh")
+EPISODES = (("ball-small", "rolling"), ("box-big", "grasp"), ("cylinder-small", "grazing"))
+
+
+def _object(name: str):
+    if name == "lumpy-mesh":
+        from tactilekit.geometry.shapes import MeshShape
+        from tactilekit.testing import lumpy_mesh
+
+        return MeshShape(lumpy_mesh())
+    from tactilekit.geometry.catalogue import load_object
+
+    return load_object(name)
+
+
+def near_configurations(robot, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, 6) joints within centimetres of the object, the post, the table or the arm."""
+    from tactilekit.sim.scene import random_start_pose
+
+    arm = robot.arm
+    poses = np.array(
+        [
+            random_start_pose(robot.world.shape, rng, standoff=rng.uniform(-0.02, 0.03))
+            for _ in range(300)
+        ]
+    )
+    q, ok = arm.ik(poses)
+    q = q[ok]
+    Q = np.repeat(q, int(np.ceil(n / len(q))), axis=0)[:n] + rng.normal(0.0, 0.15, (n, 6))
+    return np.clip(Q, arm.lower, arm.upper)
+
+
+def validity(n_total: int) -> list[dict]:
+    from tactilekit.plugins import create
+    from tactilekit.sim import collision
+    from tactilekit.sim.scene import make_robot
+
+    rows = []
+    for name in OBJECTS:
+        robot = make_robot(_object(name), create("gripper", "inspire"), arm=True)
+        with robot:
+            Q = near_configurations(robot, n_total // len(OBJECTS), np.random.default_rng(0))
+            t = time.perf_counter()
+            model = robot.arm.spheres
+            build = time.perf_counter() - t
+            fast = model.check(Q)
+            t_fast = best_time(lambda Q=Q, model=model: model.check(Q), 3)
+            t = time.perf_counter()
+            exact = collision.is_valid(robot.world, Q)
+            t_exact = time.perf_counter() - t
+            t = time.perf_counter()
+            screened = robot.arm.is_valid(Q)
+            t_screened = time.perf_counter() - t
+            free = int(exact.sum())
+            rows.append(
+                {
+                    "object": name,
+                    "configurations": len(Q),
+                    "pybullet_free": free,
+                    "spheres_per_s": len(Q) / t_fast,
+                    "pybullet_per_s": len(Q) / t_exact,
+                    "ratio": t_exact / t_fast,
+                    "screened_is_valid_per_s": len(Q) / t_screened,
+                    "screened_equals_pybullet": bool(np.array_equal(screened, exact)),
+                    "unsafe": int(np.sum(fast & ~exact)),
+                    "false_positive_rate": float(np.sum(~fast & exact) / max(free, 1)),
+                    "model_build_s": build,
+                }
+            )
+    return rows
+
+
+def episodes(count: int) -> dict[str, dict[str, float]]:
+    """Decision-step times of short arm episodes with the sphere model and without."""
+    from tactilekit.explore.episode import ExploreConfig
+    from tactilekit.explore.run import EpisodeSpec, run_episode
+    from tactilekit.sim import collision
+    from tactilekit.sim.robot import SimArm
+
+    fast_fn, valid_fn = SimArm.is_valid_fast, SimArm.is_valid
+    out = {}
+    for label in ("pybullet only", "sphere model"):
+        if label == "pybullet only":  # what main did before the sphere model
+            SimArm.is_valid_fast = lambda self, q, hand_object=True, margin=0.0: collision.is_valid(
+                self.world, q, margin, hand_object
+            )
+            SimArm.is_valid = SimArm.is_valid_fast
+        else:
+            SimArm.is_valid_fast, SimArm.is_valid = fast_fn, valid_fn
+        times: dict[str, list[float]] = {"validity": [], "planning": [], "ik": [], "decision": []}
+        for obj, mode in EPISODES[:count]:
+            res, _ = run_episode(
+                EpisodeSpec(object=obj, mode=mode, completer="gpis", planner="ompl", trial=1),
+                ExploreConfig(max_interactions=5, n_points=512),
+            )
+            for row in res.interactions[1:]:
+                for k in ("validity", "planning", "ik"):
+                    if f"time_{k}_s" in row:
+                        times[k].append(row[f"time_{k}_s"])
+                if "decision_s" in row:
+                    times["decision"].append(row["decision_s"])
+        out[label] = {
+            f"{k}_{s}": float(np.percentile(v, q)) if v else float("nan")
+            for k, v in times.items()
+            for s, q in (("median", 50), ("p95", 95))
+        } | {"decisions": len(times["decision"])}
+    SimArm.is_valid_fast, SimArm.is_valid = fast_fn, valid_fn
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-n", type=int, default=100_000, help="configurations over all objects")
+    ap.add_argument("--episodes", type=int, default=0, help="short arm episodes to time (0-3)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    import torch
+
+    torch.set_num_threads(1)  # one core, as a benchmark trial runs
+    rows = validity(args.n)
+    eps = episodes(args.episodes) if args.episodes else {}
+    if args.json:
+        print(json.dumps({"validity": rows, "episodes": eps}, indent=1))
+        return
+    print("| object | configurations | spheres /s | pybullet /s | ratio | screened is_valid /s "
+          "| unsafe | false positives |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['object']} | {r['configurations']} ({r['pybullet_free']} free) "
+            f"| {r['spheres_per_s']:.0f} | {r['pybullet_per_s']:.0f} | {r['ratio']:.1f} "
+            f"| {r['screened_is_valid_per_s']:.0f} | {r['unsafe']} "
+            f"| {100 * r['false_positive_rate']:.1f} % |"
+        )
+    for label, t in eps.items():
+        print(
+            f"{label}: {t['decisions']} decisions; validity median {t['validity_median']:.3f} s "
+            f"p95 {t['validity_p95']:.3f} s; planning median {t['planning_median']:.3f} s "
+            f"p95 {t['planning_p95']:.3f} s; IK median {t['ik_median']:.3f} s; decision "
+            f"median {t['decision_median']:.3f} s p95 {t['decision_p95']:.3f} s"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,737 @@
+"""A sphere model of the UR5e and its gripper: batched, conservative validity.
+
+pybullet answers one configuration at a time (about 3000-4000 a second from Python);
+a sampling planner asks tens of thousands. :class:`SphereModel` answers a whole batch
+in a few vectorised numpy calls: every collision shape of every arm and gripper link is
+covered by spheres (fitted once, cached on disk by the geometry's content), the spheres
+are carried by a numpy forward kinematics of the pybullet body itself, and each is
+checked against the table and its post (their boxes and cylinders, analytically), the
+object (its signed distance: the shape's analytic one for primitives, a lower bound read
+from the mesh SDF grid for meshes) and, between non-adjacent links, the other spheres.
+
+Conservative by construction: a sphere contains every point of its share of a link
+(the radius is the farthest point of a dense net of the shape's surface and interior,
+plus the net's spacing), plus :data:`CONVEX_MARGIN` for the margin Bullet pads the arm's
+convex meshes with and :data:`SAFETY` for everything rounding can do. So the model calls
+a configuration free only when pybullet does too; it may call a configuration that
+pybullet finds free colliding (near misses within a few millimetres), which only costs
+a planner some free space. ``docs/performance.md`` has the measured rates.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..transforms import pose_from_quat
+from ._pb import p
+from .arm import COLLISION_LINKS, MOUNT_LINK, TABLE_EXEMPT_LINKS
+
+if TYPE_CHECKING:
+    from .world import World
+
+log = logging.getLogger(__name__)
+
+#: Spacing of the point net a shape's spheres must contain, m. Every point of the
+#: shape's surface is within this of a net point, so it is added to each radius.
+NET_STEP = 1.5e-3
+#: Bullet pads convex mesh shapes (the UR5e's links) with a 1 mm collision margin and
+#: reports distances to the padded shape; the gripper's and the object's are set to 0.
+CONVEX_MARGIN = 1e-3
+#: Added to every radius on top: rounding of the fit, of Bullet's GJK and of the SDFs.
+SAFETY = 0.5e-3
+#: Most spheres a single collision shape gets.
+MAX_PER_SHAPE = 12
+#: Bump when the fitting changes, so old cache files are not reused.
+_FIT_VERSION = 2
+
+
+@dataclass(frozen=True)
+class Spheres:
+    """Spheres in one link's frame.
+
+    Attributes
+    ----------
+    centres : (n, 3) float64
+        m, in the link's URDF frame.
+    radii : (n,) float64
+        m, already inflated by the net spacing (not by the margins).
+    """
+
+    centres: np.ndarray
+    radii: np.ndarray
+
+
+# -- fitting ---------------------------------------------------------------------------
+def _shape_mesh(geom: int, dims: Any, filename: bytes) -> Any:
+    """A convex trimesh containing one pybullet collision shape (its local frame)."""
+    import trimesh
+
+    if geom == p.GEOM_BOX:
+        return trimesh.creation.box(extents=np.asarray(dims[:3], float))
+    if geom in (p.GEOM_CYLINDER, p.GEOM_CAPSULE):
+        length, radius = float(dims[0]), float(dims[1])
+        sections = 32
+        # a polygon circumscribing the circle, so the prism contains the cylinder
+        outer = radius / np.cos(np.pi / sections)
+        if geom == p.GEOM_CYLINDER:
+            return trimesh.creation.cylinder(outer, length, sections=sections)
+        return trimesh.creation.capsule(length, outer / np.cos(np.pi / 16), count=[32, 32])
+    if geom == p.GEOM_MESH:
+        mesh = trimesh.load(filename.decode(), force="mesh", process=False)
+        return trimesh.Trimesh(
+            np.asarray(mesh.vertices) * np.asarray(dims[:3]), process=False
+        ).convex_hull
+    raise InputError(f"the sphere model cannot cover pybullet geometry type {geom}")
+
+
+def _net(mesh: Any, step: float) -> np.ndarray:
+    """Points within ``step`` of every point of a convex mesh: its subdivided surface and
+    an interior grid (m, 3)."""
+    import trimesh
+
+    v, _ = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=step)
+    # every point of a triangle is within its longest edge of each of its corners
+    lo, hi = mesh.bounds
+    axes = [np.arange(a, b, 4 * step) for a, b in zip(lo, hi, strict=True)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    offset = np.einsum("ij,ij->i", mesh.face_normals, mesh.triangles[:, 0])
+    inside = np.all(grid @ mesh.face_normals.T <= offset, axis=1)
+    return np.vstack([v, grid[inside]])
+
+
+def _enclosing_centre(points: np.ndarray, iterations: int = 60) -> np.ndarray:
+    """Approximate centre of the smallest ball around ``points`` (Badoiu-Clarkson)."""
+    c = points.mean(axis=0)
+    for i in range(1, iterations + 1):
+        far = points[np.argmax(np.einsum("ij,ij->i", points - c, points - c))]
+        c = c + (far - c) / (i + 1)
+    return c
+
+
+def fit_spheres(points: np.ndarray, count: int, step: float) -> Spheres:
+    """Spheres whose union contains ``points`` (n, 3) and everything within ``step`` of them.
+
+    k-means (seeded: the same points give the same spheres) splits the points, each part
+    gets the smallest ball around it; the radius is its farthest point plus ``step``.
+    """
+    from scipy.cluster.vq import kmeans2
+
+    pts = np.asarray(points, np.float64)
+    count = max(1, min(int(count), len(pts)))
+    # the centres come from a subsample (fast); the radii from every point (safe)
+    sub = pts[np.random.default_rng(0).permutation(len(pts))[:4000]]
+    if count == 1:
+        label = np.zeros(len(sub), int)
+    else:
+        _, label = kmeans2(sub, count, seed=0, minit="++", iter=30)
+    centres = np.array(
+        [_enclosing_centre(sub[label == j]) for j in range(count) if (label == j).any()]
+    )
+    d2 = np.full(len(pts), np.inf)
+    owner = np.zeros(len(pts), int)
+    for j, c in enumerate(centres):
+        dj = np.einsum("ij,ij->i", pts - c, pts - c)
+        better = dj < d2
+        d2[better], owner[better] = dj[better], j
+    radii = np.array(
+        [np.sqrt(d2[owner == j].max()) if (owner == j).any() else 0.0 for j in range(len(centres))]
+    )
+    keep = radii > 0
+    return Spheres(centres[keep], radii[keep] + step)
+
+
+def _count_for(mesh: Any) -> int:
+    """How many spheres a shape gets: about one per cell of its two long extents, a cell
+    as wide as its short extent (a thin plate needs a grid of spheres, a rod a row)."""
+    pts = mesh.vertices - mesh.vertices.mean(axis=0)
+    axes = np.linalg.svd(pts, full_matrices=False)[2]
+    ext = np.sort(np.ptp(pts @ axes.T, axis=0))[::-1]
+    cell = max(ext[2], 0.6 * ext[1], 0.01)
+    return int(min(MAX_PER_SHAPE, np.ceil(ext[0] / cell) * np.ceil(ext[1] / cell)))
+
+
+def _cache_dir() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "tactilekit" / "spheres"
+
+
+def link_spheres(client: int, body: int, link: int) -> Spheres:
+    """The spheres covering every collision shape of one pybullet link (its URDF frame),
+    fitted once and cached by the geometry's content (``~/.cache/tactilekit/spheres``)."""
+    shapes = p.getCollisionShapeData(body, link, physicsClientId=client)
+    pos, orn = p.getDynamicsInfo(body, link, physicsClientId=client)[3:5]
+    inertial = pose_from_quat(np.array(pos), np.array(orn))
+    desc = []
+    for s in shapes:
+        fn = s[4]
+        content = hashlib.sha1(Path(fn.decode()).read_bytes()).hexdigest() if fn else ""
+        desc.append(
+            [
+                int(s[2]),
+                np.round(s[3], 9).tolist(),
+                content,
+                *(np.round(s[5], 9).tolist()),
+                *(np.round(s[6], 9).tolist()),
+            ]
+        )
+    key = hashlib.sha1(
+        json.dumps(
+            [_FIT_VERSION, NET_STEP, MAX_PER_SHAPE, np.round(inertial, 9).tolist(), desc]
+        ).encode()
+    ).hexdigest()[:20]
+    path = _cache_dir() / f"{key}.npz"
+    if path.exists():
+        with np.load(path) as z:
+            return Spheres(z["centres"], z["radii"])
+    centres, radii = [np.zeros((0, 3))], [np.zeros(0)]
+    for s in shapes:
+        T = inertial @ pose_from_quat(np.array(s[5]), np.array(s[6]))
+        if s[2] == p.GEOM_SPHERE:  # exact as it is
+            centres.append(T[None, :3, 3])
+            radii.append(np.array([float(s[3][0])]))
+            continue
+        mesh = _shape_mesh(int(s[2]), s[3], s[4])
+        fit = fit_spheres(_net(mesh, NET_STEP), _count_for(mesh), NET_STEP)
+        centres.append(fit.centres @ T[:3, :3].T + T[:3, 3])
+        radii.append(fit.radii)
+    out = Spheres(np.vstack(centres), np.concatenate(radii))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+    np.savez(tmp, centres=out.centres, radii=out.radii)
+    os.replace(tmp, path)  # atomic: a concurrent process never reads half a file
+    return out
+
+
+# -- kinematics -------------------------------------------------------------------------
+class _Chain:
+    """Batched forward kinematics of a fixed-base pybullet body's revolute chain, read
+    from the body itself (so it agrees with pybullet's own link frames)."""
+
+    def __init__(self, client: int, body: int, joint_indices: list[int], links: list[int]):
+        n = p.getNumJoints(body, physicsClientId=client)
+        saved = [s[0] for s in p.getJointStates(body, list(range(n)), physicsClientId=client)]
+        p.resetJointStatesMultiDof(body, list(range(n)), [[0.0]] * n, physicsClientId=client)
+        try:
+            states = p.getLinkStates(
+                body, list(range(n)), computeForwardKinematics=1, physicsClientId=client
+            )
+        finally:
+            p.resetJointStatesMultiDof(
+                body, list(range(n)), [[v] for v in saved], physicsClientId=client
+            )
+        zero = [pose_from_quat(np.array(s[4]), np.array(s[5])) for s in states]
+        bpos, born = p.getBasePositionAndOrientation(body, physicsClientId=client)
+        ipos, iorn = p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]
+        base = pose_from_quat(np.array(bpos), np.array(born)) @ np.linalg.inv(
+            pose_from_quat(np.array(ipos), np.array(iorn))
+        )
+        self.base = base
+        self.parent, self.offset, self.axis, self.column = [], [], [], []
+        for j in range(n):
+            info = p.getJointInfo(body, j, physicsClientId=client)
+            par = int(info[16])
+            T_par = base if par < 0 else zero[par]
+            self.parent.append(par)
+            self.offset.append(np.linalg.inv(T_par) @ zero[j])
+            # pybullet gives the axis in the child's inertial frame, not its link frame
+            iorn_j = p.getDynamicsInfo(body, j, physicsClientId=client)[4]
+            rot = pose_from_quat(np.zeros(3), np.array(iorn_j))[:3, :3]
+            self.axis.append(rot @ np.asarray(info[13], float))
+            self.column.append(joint_indices.index(j) if j in joint_indices else -1)
+        self.links = list(links)
+
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (k, L, 3, 3) and origins (k, L, 3) of :attr:`links` at ``q`` (k, 6)."""
+        k = len(q)
+        R: dict[int, np.ndarray] = {-1: np.broadcast_to(self.base[:3, :3], (k, 3, 3))}
+        t: dict[int, np.ndarray] = {-1: np.broadcast_to(self.base[:3, 3], (k, 3))}
+        need = set()
+        for link in self.links:
+            while link >= 0 and link not in need:
+                need.add(link)
+                link = self.parent[link]
+        for j in sorted(need):
+            par, X = self.parent[j], self.offset[j]
+            Rj = R[par] @ X[:3, :3]
+            tj = t[par] + R[par] @ X[:3, 3]
+            col = self.column[j]
+            if col >= 0:
+                a = self.axis[j]
+                K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+                s, c = np.sin(q[:, col])[:, None, None], np.cos(q[:, col])[:, None, None]
+                Rj = Rj @ (np.eye(3) + s * K + (1 - c) * (K @ K))
+            R[j], t[j] = Rj, tj
+        return (
+            np.stack([R[j] for j in self.links], 1),
+            np.stack([t[j] for j in self.links], 1),
+        )
+
+
+# -- obstacles ---------------------------------------------------------------------------
+def _box_distance(x: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Signed distance of points (..., 3) in a box's frame to the box (half extents)."""
+    d = np.abs(x) - half
+    out = np.linalg.norm(np.maximum(d, 0.0), axis=-1)
+    return out + np.minimum(d.max(axis=-1), 0.0)
+
+
+def _cylinder_distance(x: np.ndarray, radius: float, half: float) -> np.ndarray:
+    """Signed distance of points (..., 3) in a cylinder's frame (axis z) to the cylinder."""
+    d = np.stack([np.hypot(x[..., 0], x[..., 1]) - radius, np.abs(x[..., 2]) - half], -1)
+    return np.linalg.norm(np.maximum(d, 0.0), axis=-1) + np.minimum(d.max(axis=-1), 0.0)
+
+
+class _Body:
+    """A static pybullet body of boxes and cylinders (the table and its post): exact
+    signed distances in numpy."""
+
+    def __init__(self, client: int, body: int):
+        # shape frames are relative to the base's inertial frame, which is its pose here
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
+        com = pose_from_quat(np.array(pos), np.array(orn))
+        self.parts = []
+        for s in p.getCollisionShapeData(body, -1, physicsClientId=client):
+            T = com @ pose_from_quat(np.array(s[5]), np.array(s[6]))
+            inv = np.linalg.inv(T)
+            if s[2] == p.GEOM_BOX:
+                self.parts.append((inv, "box", np.asarray(s[3][:3], float) / 2))
+            elif s[2] == p.GEOM_CYLINDER:
+                self.parts.append((inv, "cylinder", (float(s[3][1]), float(s[3][0]) / 2)))
+            else:
+                raise InputError(f"the sphere model has no distance to pybullet geometry {s[2]}")
+        # world-axis boxes around each part (the broad phase of :meth:`touching`)
+        self.boxes = []
+        for inv, kind, prm in self.parts:
+            T = np.linalg.inv(inv)
+            half = prm if kind == "box" else np.array([prm[0], prm[0], prm[1]])
+            ext = np.abs(T[:3, :3]) @ half
+            self.boxes.append((T[:3, 3], ext))
+
+    def touching(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Which spheres (centres ``x`` (k, s, 3), radii ``r`` (s,)) reach the body: (k,) bool.
+
+        A box test on the height first (most spheres are well above the table top and
+        beside the post), the exact distance only for the few that pass it.
+        """
+        hit = np.zeros(x.shape[0], bool)
+        for (centre, half), part in zip(self.boxes, self.parts, strict=True):
+            near = np.all(np.abs(x - centre) < half + r[:, None], axis=-1)
+            kk, ss = np.nonzero(near)
+            if len(kk):
+                hit[kk[self._part_distance(part, x[kk, ss]) < r[ss]]] = True
+        return hit
+
+    @staticmethod
+    def _part_distance(part: tuple, x: np.ndarray) -> np.ndarray:
+        inv, kind, prm = part
+        local = x @ inv[:3, :3].T + inv[:3, 3]
+        return _box_distance(local, prm) if kind == "box" else _cylinder_distance(local, *prm)
+
+    def distance(self, x: np.ndarray) -> np.ndarray:
+        """Signed distance of world points (..., 3) to the body."""
+        out = np.full(x.shape[:-1], np.inf)
+        for part in self.parts:
+            out = np.minimum(out, self._part_distance(part, x))
+        return out
+
+
+class _ObjectDistance:
+    """A lower bound of the distance from world points to the object's pybullet shape.
+
+    Primitives pybullet holds exactly answer with the shape's analytic SDF. A mesh object
+    answers from its SDF grid by trilinear interpolation minus that interpolation's
+    bound (half a cell diagonal: the SDF is 1-Lipschitz), minus how far pybullet's
+    convex hull or V-HACD parts stand out of the true surface (measured on a net of
+    their surfaces when the model is built).
+    """
+
+    def __init__(self, world: World):
+        shape = world.shape
+        kind = world.object_collision
+        lo, hi = np.asarray(shape.bounds, float)
+        self.centre = (lo + hi) / 2
+        self.radius = float(np.linalg.norm(hi - lo) / 2)
+        self.grid = None
+        self.outset = 0.0
+        self._sdf = shape.sdf
+        if kind in ("sphere", "box", "cylinder"):  # pybullet's primitive is the shape
+            return
+        if hasattr(shape, "prepare"):  # a MeshShape: read its SDF grid directly
+            sdf = shape.prepare()._lazy.sdf
+            self.grid = sdf
+            self._inv = np.linalg.inv(shape.pose)
+            # trilinear interpolation of a 1-Lipschitz field is off by at most half a
+            # cell diagonal; nodes off the exact band carry up to 0.3 cells more
+            # (docs/geometry.md): half a cell covers it
+            self.lipschitz = (0.5 * np.sqrt(3) + 0.5) * sdf.spacing
+        self.outset = self._outset(world)
+        self.radius += self.outset
+
+    def _outset(self, world: World) -> float:
+        """How far pybullet's object geometry reaches out of the true surface, m."""
+        import trimesh
+
+        c = world.client
+        parts = []
+        for s in p.getCollisionShapeData(world.object_id, -1, physicsClientId=c):
+            if s[4] and Path(s[4].decode()).is_file():  # V-HACD parts (else "unknown_file")
+                m = trimesh.load(s[4].decode(), force="mesh", process=False)
+                parts.append(np.asarray(m.vertices))
+        if not parts:  # a hull built from the shape's own vertices
+            V = np.asarray(world.shape.to_mesh().vertices)
+            if np.median(np.abs(world.shape.sdf(V[:64]))) > 1e-4:
+                V = V @ world.shape.pose[:3, :3].T + world.shape.pose[:3, 3]
+            parts.append(V)
+        out = 0.0
+        for V in parts:
+            hull = trimesh.Trimesh(V, process=False).convex_hull
+            v, _ = trimesh.remesh.subdivide_to_size(hull.vertices, hull.faces, max_edge=NET_STEP)
+            # the shape's own SDF is exact this close to its surface
+            out = max(out, float(np.max(self._sdf(v))) + NET_STEP)
+        return max(out, 0.0)
+
+    def lower_bound(self, x: np.ndarray, outset: bool = True) -> np.ndarray:
+        """(n,) float64: at most the distance from world points ``x`` (n, 3) to the object."""
+        if self.grid is None:
+            d = self._sdf(x)
+        else:
+            g = self.grid
+            local = x @ self._inv[:3, :3].T + self._inv[:3, 3]
+            gi = (local - g.origin) / g.spacing
+            shape = np.array(g.shape)
+            inside = np.all((gi >= 0) & (gi <= shape - 1), axis=1)
+            d = np.empty(len(x))
+            if (~inside).any():
+                d[~inside] = self._sdf(x[~inside])
+            if inside.any():
+                d[inside] = _trilinear(g.grid_values, g.shape, gi[inside]) - self.lipschitz
+        return d - self.outset if outset else d
+
+
+def _trilinear(values: np.ndarray, shape: tuple[int, int, int], g: np.ndarray) -> np.ndarray:
+    """Trilinear interpolation of a C-ordered grid (flat ``values``) at grid coordinates."""
+    shp = np.array(shape)
+    i0 = np.minimum(g.astype(np.int64), shp - 2)
+    f = g - i0
+    sx, sy, sz = shape[1] * shape[2], shape[2], 1
+    base = i0[:, 0] * sx + i0[:, 1] * sy + i0[:, 2] * sz
+    out = np.zeros(len(g))
+    for dx in (0, 1):
+        wx = f[:, 0] if dx else 1 - f[:, 0]
+        for dy in (0, 1):
+            wy = f[:, 1] if dy else 1 - f[:, 1]
+            for dz in (0, 1):
+                wz = f[:, 2] if dz else 1 - f[:, 2]
+                out += wx * wy * wz * values[base + dx * sx + dy * sy + dz * sz]
+    return out
+
+
+# -- neighbours: clearance tables ---------------------------------------------------------
+#: Grid points per joint of the clearance tables of links two apart.
+TABLE_STEPS = 96
+#: Grid points of the gripper-wrist_2 table over the last joint.
+HAND_TABLE_STEPS = 256
+_TABLE_CAP = 0.05  # clearances beyond this are stored as this, m
+
+
+def _wrap(q: np.ndarray) -> np.ndarray:
+    return (q + np.pi) % (2 * np.pi) - np.pi
+
+
+class _Clearance:
+    """pybullet's own clearance between two links whose relative pose depends on one or
+    two joints only, tabulated over those joints, with a Lipschitz bound in between.
+
+    Links two apart on the arm (shoulder and forearm, wrist_1 and wrist_3, ...) and the
+    gripper and wrist_2 stay a few centimetres apart: spheres, which must contain the
+    links, would overlap there on every configuration. Their distance is a function of
+    one or two joint angles, so it is measured once on a grid (exactly, by pybullet);
+    between grid points it can fall by at most ``rho_i |dq_i| + rho_j |dq_j|``, where
+    ``rho`` bounds how far the moving link reaches from each joint's axis.
+    """
+
+    def __init__(self, values: np.ndarray, columns: tuple[int, ...], rho: tuple[float, ...]):
+        self.values = values
+        self.columns = columns
+        self.rho = np.asarray(rho)
+        self.step = 2 * np.pi / values.shape[0]
+
+    def lower_bound(self, Q: np.ndarray) -> np.ndarray:
+        """(k,) float64: at most the clearance at configurations ``Q`` (k, 6), m."""
+        x = (_wrap(Q[:, list(self.columns)]) + np.pi) / self.step
+        n = np.rint(x)
+        off = np.abs(x - n) * self.step
+        idx = tuple((n.astype(np.int64) % self.values.shape[0]).T)
+        return self.values[idx] - off @ self.rho
+
+
+def _sweep(
+    client: int,
+    body: int,
+    pairs: list[tuple[int, int]],
+    joint_of: list[tuple[int, int]],
+    steps: int,
+) -> np.ndarray:
+    """pybullet's clearance of each arm link pair over a grid of its two joints."""
+    grid = -np.pi + np.arange(steps) * 2 * np.pi / steps
+    out = np.empty((len(pairs), steps, steps))
+    for n, ((a, b), (i, j)) in enumerate(zip(pairs, joint_of, strict=True)):
+        for u, qi in enumerate(grid):
+            p.resetJointState(body, i, float(qi), physicsClientId=client)
+            for v, qj in enumerate(grid):
+                p.resetJointState(body, j, float(qj), physicsClientId=client)
+                pts = p.getClosestPoints(
+                    body, body, _TABLE_CAP, linkIndexA=a, linkIndexB=b, physicsClientId=client
+                )
+                out[n, u, v] = min([_TABLE_CAP] + [pt[8] for pt in pts])
+    return out
+
+
+# -- the model ---------------------------------------------------------------------------
+HAND = -2  # group id of the gripper (its spheres ride on tool0)
+#: Spheres per group of the broad phase.
+GROUP = 6
+
+
+class SphereModel:
+    """Batched validity of the arm and gripper of a :class:`World` on spheres.
+
+    The same checks as :func:`tactilekit.sim.collision.collisions` (arm vs table but its
+    base, arm vs object, non-adjacent arm links, gripper vs table, gripper vs arm but the
+    wrist it is mounted on, gripper vs object unless ``hand_object=False``), on spheres
+    that contain the links, so free here means free for pybullet. The gripper's spheres
+    follow its current finger positions (re-read when they change).
+
+    Parameters
+    ----------
+    world : World
+        With an arm.
+    """
+
+    def __init__(self, world: World):
+        if world.arm is None:
+            raise InputError("the sphere model needs an arm; this world's gripper is floating")
+        self.world = world
+        c = world.client
+        arm = world.arm
+        self.chain = _Chain(c, arm.id, list(arm.joint_indices), [*COLLISION_LINKS, arm.tool0])
+        self.arm_spheres = {j: link_spheres(c, arm.id, j) for j in COLLISION_LINKS}
+        n_hand = p.getNumJoints(world.hand_id, physicsClientId=c)
+        self.hand_links = list(range(-1, n_hand))
+        self._hand_local = {j: link_spheres(c, world.hand_id, j) for j in self.hand_links}
+        self._hand_key: bytes | None = None
+        self.table = _Body(c, world.table_id) if world.table_id >= 0 else None
+        self.object = _ObjectDistance(world)
+        self._arm_c = [self.arm_spheres[j].centres for j in COLLISION_LINKS]
+        # link 0's spheres are the URDF's own spheres; the meshes carry Bullet's margin
+        self._arm_r = [
+            self.arm_spheres[j].radii + CONVEX_MARGIN * (j != 0) for j in COLLISION_LINKS
+        ]
+        self.neighbours = self._arm_tables()
+        self.pairs = [(a, b) for a in COLLISION_LINKS for b in COLLISION_LINKS if b > a + 2] + [
+            (a, HAND) for a in COLLISION_LINKS if a != MOUNT_LINK and a != MOUNT_LINK - 1
+        ]
+        self._hand_table: _Clearance | None = None
+
+    def _arm_tables(self) -> list[_Clearance]:
+        """Clearance tables of the arm links two apart (cached on disk with the spheres)."""
+        from ..kinematics import ur5e_urdf_path
+
+        w, ch = self.world, self.chain
+        pairs = [(a, a + 2) for a in COLLISION_LINKS if a + 2 in COLLISION_LINKS]
+        joints = [(a + 1, a + 2) for a, _ in pairs]
+        key = hashlib.sha1(
+            Path(ur5e_urdf_path()).read_bytes() + f"{_FIT_VERSION}-{TABLE_STEPS}".encode()
+        ).hexdigest()[:20]
+        path = _cache_dir() / f"clearance-{key}.npy"
+        if path.exists():
+            values = np.load(path)
+        else:
+            q0 = w.arm.q.copy()
+            try:
+                values = _sweep(w.client, w.arm.id, pairs, joints, TABLE_STEPS)
+            finally:
+                w.set_arm(q0)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
+            np.save(tmp, values)
+            os.replace(tmp, path)
+        out = []
+        for n, ((_, b), (i, j)) in enumerate(zip(pairs, joints, strict=True)):
+            s = self.arm_spheres[b]
+            rho_j = float(np.max(np.linalg.norm(s.centres, axis=1) + s.radii + CONVEX_MARGIN))
+            rho_i = float(np.linalg.norm(ch.offset[j][:3, 3])) + rho_j
+            out.append(_Clearance(values[n], (ch.column[i], ch.column[j]), (rho_i, rho_j)))
+        return out
+
+    def _hand_clearance(self) -> _Clearance:
+        """The gripper's clearance to wrist_2 over the last joint, at the current fingers."""
+        w, ch = self.world, self.chain
+        q0 = w.arm.q.copy()
+        grid = -np.pi + np.arange(HAND_TABLE_STEPS) * 2 * np.pi / HAND_TABLE_STEPS
+        values = np.empty(HAND_TABLE_STEPS)
+        wrist_2, last = MOUNT_LINK - 1, self.world.arm.joint_indices[-1]
+        try:
+            for u, v in enumerate(grid):
+                q = q0.copy()
+                q[ch.column[last]] = v
+                w.set_arm(q)
+                pts = p.getClosestPoints(
+                    w.hand_id, w.arm.id, _TABLE_CAP, linkIndexB=wrist_2, physicsClientId=w.client
+                )
+                values[u] = min([_TABLE_CAP] + [pt[8] for pt in pts])
+        finally:
+            w.set_arm(q0)
+        hc, hr = self._hand_c, self._hand_r
+        # tool0 -> wrist_3 (the joint's own frame) is fixed
+        R, t = ch.frames(np.zeros((1, 6)))
+        rel_R = R[0, MOUNT_LINK].T @ R[0, -1]
+        rel_t = R[0, MOUNT_LINK].T @ (t[0, -1] - t[0, MOUNT_LINK])
+        rho = float(np.max(np.linalg.norm(hc @ rel_R.T + rel_t, axis=1) + hr))
+        return _Clearance(values, (ch.column[last],), (rho,))
+
+    def _hand(self) -> tuple[np.ndarray, np.ndarray]:
+        """The gripper's spheres in the tool0 frame at its current finger positions."""
+        w = self.world
+        key = w.hand_q.tobytes()
+        if key != self._hand_key:
+            poses = w.hand_link_poses(self.hand_links)
+            to_tool0 = w.gripper.mount() @ np.linalg.inv(w.hand_base)
+            cs, rs = [], []
+            for T, j in zip(poses, self.hand_links, strict=True):
+                s = self._hand_local[j]
+                M = to_tool0 @ T
+                cs.append(s.centres @ M[:3, :3].T + M[:3, 3])
+                rs.append(s.radii)
+            self._hand_c, self._hand_r = np.vstack(cs), np.concatenate(rs)
+            self._hand_key = key
+            self._hand_table = self._hand_clearance()
+            self._pack(cs, rs)
+        return self._hand_c, self._hand_r
+
+    def _pack(self, hand_c: list[np.ndarray], hand_r: list[np.ndarray]) -> None:
+        """Groups of at most :data:`GROUP` spheres (a link, or a part of one), padded to one
+        array, with a bounding sphere each: the broad phase tests groups, the narrow phase
+        the spheres of the groups that pass, all in one call per test."""
+        entries = []  # (frame index, owner, centres, radii)
+        tool0 = len(COLLISION_LINKS)
+        for i, j in enumerate(COLLISION_LINKS):
+            entries.append((i, j, self._arm_c[i], self._arm_r[i]))
+        for c, r in zip(hand_c, hand_r, strict=True):
+            if len(r):
+                entries.append((tool0, HAND, c, r))
+        frame, owner, C, Rr, Gc, GR = [], [], [], [], [], []
+        for fi, who, c, r in entries:
+            order = np.argsort(c @ np.linalg.svd(c - c.mean(0))[2][0]) if len(r) > 1 else [0]
+            for part in np.array_split(np.asarray(order), int(np.ceil(len(r) / GROUP))):
+                cc, rr = c[part], r[part]
+                centre = _enclosing_centre(cc)
+                pad = GROUP - len(rr)
+                frame.append(fi)
+                owner.append(who)
+                C.append(np.vstack([cc, np.repeat(centre[None], pad, 0)]))
+                Rr.append(np.concatenate([rr, np.full(pad, -1.0)]))
+                Gc.append(centre)
+                GR.append(float(np.max(np.linalg.norm(cc - centre, axis=1) + rr)))
+        self._frame, self._owner = np.array(frame), np.array(owner)
+        self._C, self._Rr, self._Gc, self._GR = (
+            np.array(C),
+            np.array(Rr),
+            np.array(Gc),
+            np.array(GR),
+        )
+        self._C32 = self._C.astype(np.float32)
+        self._is_hand = self._owner == HAND
+        self._on_table = ~np.isin(self._owner, TABLE_EXEMPT_LINKS)
+        a, b = np.meshgrid(np.arange(len(owner)), np.arange(len(owner)), indexing="ij")
+        a, b = a.ravel(), b.ravel()
+        oa, ob = self._owner[a], self._owner[b]
+        arm_pair = (oa >= 0) & (ob >= 0) & (ob > oa + 2)  # closer pairs: their tables
+        hand_pair = (ob == HAND) & (oa >= 0) & (oa < MOUNT_LINK - 1)
+        keep = arm_pair | hand_pair
+        self._pa, self._pb = a[keep], b[keep]
+
+    def check(self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0) -> np.ndarray:
+        """(k,) bool: True where the configuration ``q`` (k, 6) is surely collision-free.
+
+        Rows outside the joint limits or not finite are invalid (never an error).
+        ``margin`` (m) counts near misses as collisions, as in pybullet's check.
+        """
+        Q = np.asarray(q, np.float64)
+        if Q.ndim == 1:
+            Q = Q[None]
+        if Q.ndim != 2 or Q.shape[1] != 6:
+            raise InputError(f"configurations must have shape (k, 6), got {np.shape(q)}")
+        arm = self.world.arm
+        with np.errstate(invalid="ignore"):
+            ok = np.all((Q >= arm.lower - 1e-9) & (Q <= arm.upper + 1e-9), axis=1)
+        idx = np.flatnonzero(ok)
+        if len(idx):
+            ok[idx] = self._free(Q[idx], hand_object, margin + SAFETY)
+        return ok
+
+    def _spheres(self, R: np.ndarray, t: np.ndarray, kk: np.ndarray, gg: np.ndarray) -> np.ndarray:
+        """World centres (n, GROUP, 3) of group ``gg`` at configuration ``kk``."""
+        f = self._frame[gg]
+        # float32 is ample for a few millimetres of margin at a metre's reach (1e-7 m)
+        return np.einsum("nij,nsj->nsi", R[kk, f], self._C32[gg]) + t[kk, f][:, None]
+
+    def _free(self, Q: np.ndarray, hand_object: bool, margin: float) -> np.ndarray:
+        k = len(Q)
+        self._hand()
+        hit = np.zeros(k, bool)
+        # the links two apart and the gripper by wrist_2: their tables, no spheres
+        for tab in [*self.neighbours, self._hand_table]:
+            hit |= tab.lower_bound(Q) < margin
+        R, t = self.chain.frames(Q)
+        R, t = R.astype(np.float32), t.astype(np.float32)
+        f = self._frame
+        Cw = np.einsum("kgij,gj->kgi", R[:, f], self._Gc) + t[:, f]  # (k, g, 3)
+        GR = self._GR + margin
+        # the table, its post and the object: groups whose bounding sphere reaches them
+        near_table = np.zeros(Cw.shape[:2], bool)
+        parts = (
+            [] if self.table is None else list(zip(self.table.boxes, self.table.parts, strict=True))
+        )
+        for (centre, half), _ in parts:
+            near_table |= np.all(np.abs(Cw - centre) < half + GR[:, None], axis=-1)
+        near_table &= self._on_table
+        oc = self.object.centre
+        near_obj = np.einsum("kgi,kgi->kg", Cw - oc, Cw - oc) < (self.object.radius + GR) ** 2
+        if not hand_object:
+            near_obj &= ~self._is_hand
+        kk, gg = np.nonzero((near_table | near_obj) & ~hit[:, None])
+        if len(kk):
+            X = self._spheres(R, t, kk, gg)
+            r = self._Rr[gg] + margin
+            bad = np.zeros(len(kk), bool)
+            for _, part in parts:
+                bad |= np.any(_Body._part_distance(part, X) < r, axis=1) & near_table[kk, gg]
+            rows = np.flatnonzero(near_obj[kk, gg] & ~bad)
+            if len(rows):
+                d = self.object.lower_bound(X[rows].reshape(-1, 3)).reshape(len(rows), -1)
+                bad[rows] |= np.any(d < r[rows], axis=1)
+            hit[kk[bad]] = True
+        # the other non-adjacent pairs: bounding spheres, then every sphere pair
+        pa, pb = self._pa, self._pb
+        gap = Cw[:, pa] - Cw[:, pb]
+        d2 = np.einsum("kpi,kpi->kp", gap, gap)
+        kk, pp = np.nonzero((d2 < (GR[pa] + GR[pb] - margin) ** 2) & ~hit[:, None])
+        for lo in range(0, len(kk), 20_000):  # bounded temporaries
+            ks, ps = kk[lo : lo + 20_000], pp[lo : lo + 20_000]
+            ga, gb = pa[ps], pb[ps]
+            xa, xb = self._spheres(R, t, ks, ga), self._spheres(R, t, ks, gb)
+            diff = xa[:, :, None] - xb[:, None]
+            dd = np.einsum("nabi,nabi->nab", diff, diff)
+            lim = self._Rr[ga][:, :, None] + self._Rr[gb][:, None] + margin
+            close = (dd < np.maximum(lim, 0.0) ** 2) & (lim > 0)
+            hit[ks[close.reshape(len(ks), -1).any(axis=1)]] = True
+        return ~hit

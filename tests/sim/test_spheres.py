@@ -1,0 +1,103 @@
+"""The sphere model against pybullet's exact check: never optimistic, mostly agreeing."""
+
+import numpy as np
+import pytest
+
+from tactilekit.errors import InputError
+from tactilekit.geometry.catalogue import load_object
+from tactilekit.plugins import create
+from tactilekit.sim import collision
+from tactilekit.sim._pb import p
+from tactilekit.sim.scene import make_robot, random_start_pose
+
+
+def near_object_configurations(robot, n: int, seed: int) -> np.ndarray:
+    """Random arm configurations around IK solutions of palm poses close to the object
+    (from 2 cm inside its bounding sphere to 3 cm outside), so that most of them are
+    within centimetres of the object, the post, the table or the arm itself."""
+    rng = np.random.default_rng(seed)
+    arm = robot.arm
+    poses = np.array(
+        [
+            random_start_pose(robot.world.shape, rng, standoff=rng.uniform(-0.02, 0.03))
+            for _ in range(200)
+        ]
+    )
+    q, ok = arm.ik(poses)
+    q = q[ok]
+    reps = int(np.ceil(n / len(q)))
+    Q = np.repeat(q, reps, axis=0)[:n] + rng.normal(0.0, 0.15, (n, 6))
+    return np.clip(Q, arm.lower, arm.upper)
+
+
+def _object(name: str):
+    if name == "lumpy-mesh":  # a non-convex mesh: V-HACD parts in pybullet, the mesh SDF here
+        from tactilekit.geometry.shapes import MeshShape
+        from tactilekit.testing import lumpy_mesh
+
+        return MeshShape(lumpy_mesh())
+    return load_object(name)
+
+
+# primitives pybullet holds exactly, a tilted one it holds as a hull, a non-convex mesh
+@pytest.fixture(scope="module", params=["ball-small", "box-big", "cylinder-dr", "lumpy-mesh"])
+def robot(request):
+    r = make_robot(_object(request.param), create("gripper", "inspire"), arm=True)
+    yield r
+    r.close()
+
+
+def test_what_the_spheres_call_free_pybullet_calls_free(robot):
+    Q = near_object_configurations(robot, 5000, seed=1)
+    fast = robot.arm.is_valid_fast(Q)
+    exact = collision.is_valid(robot.world, Q)
+    assert not np.any(fast & ~exact), np.flatnonzero(fast & ~exact)[:5]
+    # informative, not conservative for nothing: it clears most free configurations
+    assert exact.any() and fast.sum() >= 0.4 * exact.sum(), (fast.sum(), exact.sum())
+
+
+def test_fingers_and_hand_object_follow_the_world(robot):
+    arm = robot.arm
+    Q = near_object_configurations(robot, 800, seed=2)
+    free_touching = arm.is_valid_fast(Q, hand_object=False)
+    assert not np.any(free_touching & ~collision.is_valid(robot.world, Q, hand_object=False))
+    groups = list(robot.groups)
+    robot.set_actuation({g: 1.0 for g in groups})  # a closed hand is another shape
+    try:
+        fast = arm.is_valid_fast(Q)
+        assert not np.any(fast & ~collision.is_valid(robot.world, Q))
+    finally:
+        robot.set_actuation({g: 0.0 for g in groups})
+
+
+def test_is_valid_answers_as_pybullet_and_leaves_the_arm(robot):
+    arm = robot.arm
+    q0 = arm.joint_positions()
+    Q = near_object_configurations(robot, 300, seed=3)
+    np.testing.assert_array_equal(arm.is_valid(Q), collision.is_valid(robot.world, Q))
+    np.testing.assert_array_equal(arm.joint_positions(), q0)
+
+
+def test_bad_configurations_are_invalid_not_errors(robot):
+    arm = robot.arm
+    Q = np.vstack([np.full(6, np.nan), arm.upper + 1.0, arm.joint_positions()])
+    ok = arm.is_valid_fast(Q)
+    assert not ok[0] and not ok[1]
+    with pytest.raises(InputError, match="shape"):
+        arm.is_valid_fast(np.zeros((2, 5)))
+
+
+def test_the_forward_kinematics_is_pybullets(robot):
+    arm, world = robot.arm, robot.world
+    model = arm.spheres
+    Q = np.random.default_rng(4).uniform(-np.pi, np.pi, (10, 6))
+    _, t = model.chain.frames(Q)
+    q0 = arm.joint_positions()
+    try:
+        for q, ti in zip(Q, t, strict=True):
+            world.set_arm(q)
+            for k, link in enumerate(model.chain.links):
+                s = p.getLinkState(world.arm.id, link, physicsClientId=world.client)
+                np.testing.assert_allclose(s[4], ti[k], atol=1e-6)  # pybullet: float32
+    finally:
+        world.set_arm(q0)
