@@ -23,6 +23,7 @@ from .common import (
     Workers,
     command,
     integers,
+    local_path,
     names,
     worker_processes,
 )
@@ -59,6 +60,7 @@ def benchmark(
         Path("runs/benchmark/results.jsonl"),
         "--results",
         "-r",
+        parser=local_path,
         help="JSON-lines results store (appended, resumable).",
     ),
     objects: str = typer.Option("all", "--objects", help="Comma-separated, or 'all' (nine)."),
@@ -77,6 +79,7 @@ def benchmark(
     config: Path = typer.Option(
         None,
         "--config",
+        parser=local_path,
         help="JSON file with any of these options; a flag given on the command line wins.",
     ),
     workers: Workers = 1,
@@ -174,8 +177,12 @@ def benchmark(
 
 def report(
     ui: UI,
-    results: Path = typer.Argument(..., help="Results store written by `tactilekit benchmark`."),
-    out: Path = typer.Option(None, "--out", "-o", help="Directory (default: beside RESULTS)."),
+    results: Path = typer.Argument(
+        ..., parser=local_path, help="Results store written by `tactilekit benchmark`."
+    ),
+    out: Path = typer.Option(
+        None, "--out", "-o", parser=local_path, help="Directory (default: beside RESULTS)."
+    ),
 ) -> None:
     """Table I (markdown), Fig. 6 (a)-(d) PNGs and the headline numbers beside the paper's."""
     from ..bench.report import report as make_report

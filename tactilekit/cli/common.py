@@ -175,7 +175,20 @@ Sensor = Annotated[
 #: samples x points stays within the 2 GB a command may use.
 MAX_POINTS, MAX_SAMPLES = 100_000, 64
 Points = Annotated[int, typer.Option("--points", min=16, max=MAX_POINTS, help="Points to predict.")]
-OutDir = Annotated[Path, typer.Option("--out", help="Output directory.")]
+
+
+def local_path(value: str | Path) -> Path:
+    """A path option's value as a Path; a URL is refused as it was typed.
+
+    ``Path("https://x/y.ply")`` is ``https:/x/y.ply``: without this the error would name
+    a path the user never gave, and say "not found" where the truth is "not fetched".
+    """
+    if "://" in str(value):
+        raise typer.BadParameter(f"URLs are not fetched; download the file first: {value}")
+    return Path(value)
+
+
+OutDir = Annotated[Path, typer.Option("--out", parser=local_path, help="Output directory.")]
 Workers = Annotated[
     int,
     typer.Option(

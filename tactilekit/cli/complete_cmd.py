@@ -19,6 +19,7 @@ from .common import (
     Points,
     Seed,
     command,
+    local_path,
     output_path,
     positive,
     progress,
@@ -28,8 +29,12 @@ from .common import (
 
 def complete(
     ui: UI,
-    input: Path = typer.Argument(..., help="Tactile cloud: PLY (x y z, optional nx ny nz) or NPZ."),
-    out: Path = typer.Option(Path("pred.ply"), "--out", "-o", help="Output .ply or .npz."),
+    input: Path = typer.Argument(
+        ..., parser=local_path, help="Tactile cloud: PLY (x y z, optional nx ny nz) or NPZ."
+    ),
+    out: Path = typer.Option(
+        Path("pred.ply"), "--out", "-o", parser=local_path, help="Output .ply or .npz."
+    ),
     completer: Completer = defaults.DEFAULT_COMPLETER,
     points: Points = 2048,
     samples: int = typer.Option(
@@ -89,7 +94,9 @@ def complete(
 
 def eval_completion(
     ui: UI,
-    dataset: Path = typer.Argument(..., help="Dataset directory from `tactilekit generate`."),
+    dataset: Path = typer.Argument(
+        ..., parser=local_path, help="Dataset directory from `tactilekit generate`."
+    ),
     completer: list[str] = typer.Option(
         [defaults.DEFAULT_COMPLETER],
         "--completer",
@@ -100,7 +107,9 @@ def eval_completion(
     limit: int = typer.Option(None, "--limit", min=1, help="Evaluate at most N samples."),
     points: Points = 2048,
     threshold_mm: float = typer.Option(5.0, "--threshold-mm", help="F-score distance, mm."),
-    out: Path = typer.Option(None, "--out", "-o", help="Write results (JSON) here."),
+    out: Path = typer.Option(
+        None, "--out", "-o", parser=local_path, help="Write results (JSON) here."
+    ),
     seed: Seed = 0,
 ) -> None:
     """Chamfer and F-score per category and truncation level, and inference time.

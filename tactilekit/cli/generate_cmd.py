@@ -15,6 +15,7 @@ from .common import (
     Sensor,
     Workers,
     command,
+    local_path,
     names,
     output_folder,
     progress,
@@ -24,7 +25,9 @@ from .common import (
 
 def generate(
     ui: UI,
-    out: Path = typer.Option(Path("data/primitives"), "--out", "-o", help="Dataset directory."),
+    out: Path = typer.Option(
+        Path("data/primitives"), "--out", "-o", parser=local_path, help="Dataset directory."
+    ),
     train: int = typer.Option(100, "--train", min=0, help="Training meshes per category."),
     val: int = typer.Option(15, "--val", min=0, help="Validation meshes per category."),
     test: int = typer.Option(15, "--test", min=0, help="Test meshes per category."),

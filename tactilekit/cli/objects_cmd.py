@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..hookspecs import hookimpl
-from .common import UI, Units, command, output_path
+from .common import UI, Units, command, local_path, output_path
 
 app = typer.Typer(help="The object catalogue and user meshes.", no_args_is_help=True)
 
@@ -50,7 +50,9 @@ def spec_dict(spec) -> dict:
 def show(
     ui: UI,
     name: str = typer.Argument(..., help="Catalogue name or a mesh file (STL, OBJ, PLY, GLB)."),
-    out: Path = typer.Option(Path("object.png"), "--out", "-o", help="PNG to write."),
+    out: Path = typer.Option(
+        Path("object.png"), "--out", "-o", parser=local_path, help="PNG to write."
+    ),
     units: Units = "m",
 ) -> None:
     """Render an object to a PNG and print its size."""

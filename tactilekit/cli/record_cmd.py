@@ -10,7 +10,7 @@ from rich.table import Table
 from rich.text import Text
 
 from ..hookspecs import hookimpl
-from .common import UI, command
+from .common import UI, command, local_path
 
 app = typer.Typer(help="Inspect MCAP episode recordings.", no_args_is_help=True)
 
@@ -19,7 +19,9 @@ app = typer.Typer(help="Inspect MCAP episode recordings.", no_args_is_help=True)
 @command
 def show(
     ui: UI,
-    path: Path = typer.Argument(..., help="An .mcap file written by tactilekit."),
+    path: Path = typer.Argument(
+        ..., parser=local_path, help="An .mcap file written by tactilekit."
+    ),
 ) -> None:
     """Summarise a recording: topics, message counts, duration, metrics; reads cut-off files."""
     from ..record import read_recording

@@ -11,7 +11,7 @@ from pathlib import Path
 import typer
 
 from tactilekit import hookimpl
-from tactilekit.cli.common import UI, Seed, command
+from tactilekit.cli.common import UI, Seed, command, local_path
 
 
 def train(
@@ -20,9 +20,12 @@ def train(
         Path("data/primitives"),
         "--data",
         "-d",
+        parser=local_path,
         help="Dataset from `tactilekit generate` (or 'synthetic').",
     ),
-    out: Path = typer.Option(Path("runs/spvd"), "--out", "-o", help="Checkpoints and log."),
+    out: Path = typer.Option(
+        Path("runs/spvd"), "--out", "-o", parser=local_path, help="Checkpoints and log."
+    ),
     steps: int = typer.Option(None, "--steps", min=1, help="Optimiser steps (or --epochs)."),
     epochs: float = typer.Option(None, "--epochs", help="Passes over the training samples."),
     batch_size: int = typer.Option(8, "--batch-size", "-b", min=1),
@@ -31,7 +34,7 @@ def train(
         None, "--max-time-min", help="Stop (saving) after this many minutes."
     ),
     init: Path = typer.Option(
-        None, "--init", help="Fine-tune: start from this checkpoint's weights."
+        None, "--init", parser=local_path, help="Fine-tune: start from this checkpoint's weights."
     ),
     t_max: int = typer.Option(
         None,
