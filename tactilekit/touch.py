@@ -17,7 +17,9 @@ from .types import Interaction
 MAX_STANDOFF = 0.5
 
 
-def check_standoff(standoff: float, what: str = "standoff", scale: float = 1.0, unit: str = "m"):
+def check_standoff(
+    standoff: float, what: str = "standoff", scale: float = 1.0, unit: str = "m"
+) -> None:
     """InputError unless ``standoff`` (m) is finite, above 0 and at most :data:`MAX_STANDOFF`.
 
     ``scale`` and ``unit`` say it as the user gave it (1000, 'mm' for ``--standoff-mm``).
