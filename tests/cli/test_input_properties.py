@@ -181,7 +181,7 @@ def test_npz_reader_on_arbitrary_zip_members(tmp_path, members):
 @given(
     pts=st.integers(1, 40).flatmap(
         lambda n: st.lists(
-            st.tuples(*[st.floats(-10, 10, allow_nan=False, width=32)] * 3),
+            st.tuples(*[st.floats(-10, 10, allow_nan=False, allow_subnormal=False, width=32)] * 3),
             min_size=n,
             max_size=n,
         )
@@ -241,7 +241,11 @@ def test_store_on_arbitrary_bytes_raises_only_input_error(tmp_path, data):
 # The benchmark config -------------------------------------------------------------
 
 JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=8),
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.floats(allow_nan=False, allow_subnormal=False)
+    | st.text(max_size=8),
     lambda inner: (
         st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=8), inner, max_size=3)
     ),

@@ -268,10 +268,13 @@ def test_report_headline_is_rounded(tmp_path, capsys):
 
 def _peak_rss_mb(argv: list[str]) -> tuple[int, float, str]:
     code = (
-        "import resource, sys\n"
+        "import sys\n"
         "from tactilekit.cli import main\n"
         f"rc = main({argv!r})\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, file=sys.stderr)\n"
+        # VmHWM, not getrusage's ru_maxrss: Linux carries ru_maxrss over from the
+        # forking parent (a pytest process with torch loaded), VmHWM starts at the exec.
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+        "print(int(hwm.split()[1]) / 1024, file=sys.stderr)\n"
         "sys.exit(rc)\n"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

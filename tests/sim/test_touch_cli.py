@@ -59,6 +59,7 @@ def test_bad_input(tmp_path):
 
 
 def test_out_of_reach_start_is_a_clear_failure(tmp_path):
-    res = run("touch", "--arm", "--standoff-mm", "1500", "--out", tmp_path)
+    # 50 cm beyond the object, away from the arm's base: past the UR5e's reach.
+    res = run("touch", "--arm", "--standoff-mm", "500", "--direction", "1,0,0", "--out", tmp_path)
     assert res.exit_code == 1
     assert "out of the arm's reach" in res.stderr and "Traceback" not in res.stderr
