@@ -257,7 +257,8 @@ class ForceControl:
 
         Statuses: "contact"; "reaimed-contact" (taxels sense after re-aiming);
         "link-contact" (the re-aims ran out, or could not move, with only taxel-less
-        links touching; the touch goes on from there); "table"; "no-contact".
+        links touching; the touch goes on from there); "table" (met first, and with
+        re-aims, still met after sliding away from it); "no-contact".
         """
         retries = self.sensor.model.reaim_retries
         shift = self.skin - self.sensor.sensing_depth  # 0 for the ideal model
