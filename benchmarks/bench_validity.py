@@ -122,7 +122,9 @@ def episodes(count: int) -> dict[str, dict[str, float]]:
                 EpisodeSpec(object=obj, mode=mode, completer="gpis", planner="ompl", trial=1),
                 ExploreConfig(max_interactions=5, n_points=512),
             )
-            for row in res.interactions[1:]:
+            # a row's time_*_s are of the decision that chose its touch; its decision_s
+            # is the whole decision made after it
+            for row in res.interactions:
                 for k in ("validity", "planning", "ik"):
                     if f"time_{k}_s" in row:
                         times[k].append(row[f"time_{k}_s"])

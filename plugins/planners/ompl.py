@@ -5,11 +5,13 @@ seen cutting through obstacles at its default, so the resolution is set from the
 problem and the simplified path is checked again densely before it is returned.
 
 Motions (the planner's edges and the shortcuts of the simplification) are checked by a
-motion validator that densifies the segment at ``problem.resolution`` and checks all
-its states in one batched call, with ``problem.is_valid_fast`` (a conservative model,
-e.g. the simulator's spheres) where the problem has one; states the fast model rejects
-near the start or the goal, where the palm is close to the object by design, are asked
-to the exact ``is_valid``. The returned path is always checked with ``is_valid``.
+motion validator that densifies the segment at ``problem.resolution`` and checks its
+states in one batched call (a spread of eight first, then the rest). Where the problem
+has ``is_valid_fast`` (a conservative model, e.g. the simulator's spheres), it screens
+every batch and only the states it rejects are asked to the exact ``is_valid``, up to
+the first really invalid one: the search gets the exact answers at the fast model's
+cost wherever it sees free space. The returned path is always checked with
+``is_valid``.
 
 With ``PlanningProblem.max_checks`` the search ends after that many checked states
 (batched or not, each counts; looked at once per planner iteration) instead of at a
@@ -35,32 +37,35 @@ SHORTCUTS = 24
 #: Planners whose motion checks go through the batched validator (the others ask for
 #: the last valid state of a motion, which the validator does not compute).
 BATCHED = ("RRTConnect", "RRT", "RRTstar", "PRM", "PRMstar")
-#: States the fast model rejects within this max-norm distance of the start or the goal
-#: (rad) are asked to the exact checker: both sit close to the object by design.
-NEAR_ENDS = 0.3
 
 
 class _Checker:
-    """Batched validity of a query: the fast model, exact near the ends; counts states."""
+    """Validity of a query's states, counting them (batched or not, each state counts).
+
+    With ``problem.is_valid_fast`` (conservative: what it accepts is valid) it screens
+    the batch; each state it rejects is asked to the exact ``is_valid``, in order, up
+    to the first that really is invalid. Callers only ask whether a state, or all of
+    a segment's states, are valid, and that answer is the exact one, at the fast
+    model's cost wherever it sees free space.
+    """
 
     def __init__(self, problem: PlanningProblem):
         self.problem = problem
         self.fast = problem.is_valid_fast
-        self.ends = np.stack([np.asarray(problem.start, float), np.asarray(problem.goal, float)])
         self.checks = 0
 
     def __call__(self, Q: np.ndarray) -> np.ndarray:
         if not len(Q):
             return np.ones(0, bool)
         self.checks += len(Q)
-        pr = self.problem
+        exact = self.problem.is_valid
         if self.fast is None:
-            return np.asarray(pr.is_valid(Q), bool)
+            return np.asarray(exact(Q), bool)
         ok = np.asarray(self.fast(Q), bool).copy()
-        near = np.abs(Q[:, None] - self.ends[None]).max(axis=2).min(axis=1) < NEAR_ENDS
-        redo = np.flatnonzero(~ok & near)
-        if len(redo):
-            ok[redo] = np.asarray(pr.is_valid(Q[redo]), bool)
+        for i in np.flatnonzero(~ok):
+            if not exact(Q[i : i + 1])[0]:
+                break
+            ok[i] = True
         return ok
 
 

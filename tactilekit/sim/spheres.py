@@ -372,6 +372,12 @@ class _ObjectDistance:
             # cell diagonal; nodes off the exact band carry up to 0.3 cells more
             # (docs/geometry.md): half a cell covers it
             self.lipschitz = (0.5 * np.sqrt(3) + 0.5) * sdf.spacing
+            # beyond the grid: the distance to the grid's box plus the least distance
+            # on its faces (a path to the surface crosses them), no exact query
+            v = sdf.grid_values.reshape(sdf.shape)
+            faces = [v[0], v[-1], v[:, 0], v[:, -1], v[:, :, 0], v[:, :, -1]]
+            self._rim = min(float(f.min()) for f in faces) - self.lipschitz
+            self._box = (sdf.origin, sdf.origin + (np.array(sdf.shape) - 1) * sdf.spacing)
         self.outset = self._outset(world)
         self.radius += self.outset
 
@@ -410,7 +416,10 @@ class _ObjectDistance:
             inside = np.all((gi >= 0) & (gi <= shape - 1), axis=1)
             d = np.empty(len(x))
             if (~inside).any():
-                d[~inside] = self._sdf(x[~inside])
+                lo, hi = self._box
+                y = local[~inside]
+                gap = np.linalg.norm(np.maximum(np.maximum(lo - y, y - hi), 0.0), axis=1)
+                d[~inside] = gap + self._rim
             if inside.any():
                 d[inside] = _trilinear(g.grid_values, g.shape, gi[inside]) - self.lipschitz
         return d - self.outset if outset else d

@@ -162,7 +162,7 @@ def test_ompl_searches_on_the_fast_check_in_batches_and_ends_on_the_exact_one():
     path through cannot make the planner return it."""
     start, goal = -np.ones(6), np.ones(6)
     free = sphere_obstacle(np.zeros(6), 1.0)
-    exact_calls, fast_batches = [], []
+    exact_calls, fast_batches, rejected = [], [], [0]
 
     def exact(q):
         exact_calls.append(len(q))
@@ -170,7 +170,9 @@ def test_ompl_searches_on_the_fast_check_in_batches_and_ends_on_the_exact_one():
 
     def fast(q):  # conservative: a bigger obstacle
         fast_batches.append(len(q))
-        return sphere_obstacle(np.zeros(6), 1.1)(q)
+        ok = sphere_obstacle(np.zeros(6), 1.1)(q)
+        rejected[0] += int((~ok).sum())
+        return ok
 
     problem = six_joint_problem(
         exact, start, goal, time_limit=5.0, resolution=0.02, seed=3, max_checks=20000,
@@ -180,9 +182,11 @@ def test_ompl_searches_on_the_fast_check_in_batches_and_ends_on_the_exact_one():
     assert res.ok, res.status
     assert first_invalid(six_joint_problem(free, start, goal), res.trajectory.positions) is None
     assert max(fast_batches) > 1
-    # exact: the start, the goal and the final path, densely, once
-    assert exact_calls[:2] == [1, 1] and len(exact_calls) == 3
-    assert exact_calls[2] == len(densify(res.trajectory.positions, 0.02))
+    # exact: the start, the goal, states the fast check rejected (one at a time), and
+    # the final path, densely, once
+    assert exact_calls[-1] == len(densify(res.trajectory.positions, 0.02))
+    assert set(exact_calls[:-1]) == {1} and len(exact_calls) - 3 <= rejected[0]
+    assert sum(fast_batches) > 5 * (len(exact_calls) - 1), (sum(fast_batches), exact_calls)
     # the budget counts states, batched or not
     assert res.checks == sum(fast_batches)
 
