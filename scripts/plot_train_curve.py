@@ -46,6 +46,11 @@ def plot(records: list[dict], out: str | Path, title: str | None = None) -> Path
         ("val_loss_eps", "validation plain eps MSE, EMA"),
     ):
         x, y = series(key)
+        if key == "loss" and len(y) > 10:
+            # Running median over 10 log lines: single batches with far-off targets
+            # spike the weighted loss and would hide the trend.
+            y = np.array([np.median(y[max(0, i - 9) : i + 1]) for i in range(len(y))])
+            label += ", running median"
         if len(x):
             ax1.plot(x, y, "-" if key == "loss" else "o-", ms=3, lw=1, label=label)
     ax1.set_ylabel("loss")
@@ -69,6 +74,9 @@ def plot(records: list[dict], out: str | Path, title: str | None = None) -> Path
             ),
         )
         top.set_xlabel("training time, h (1 CPU thread)")
+        span = hours[-1] / 3600.0
+        step_h = 0.25 if span < 3 else (1.0 if span < 12 else 4.0)
+        top.set_xticks(np.arange(0.0, span + 1e-9, step_h))
     last = records[-1]
     fig.suptitle(
         title
