@@ -42,33 +42,17 @@ def _object(name: str):
     return load_object(name)
 
 
-def near_configurations(robot, n: int, rng: np.random.Generator) -> np.ndarray:
-    """(n, 6) joints within centimetres of the object, the post, the table or the arm."""
-    from tactilekit.sim.scene import random_start_pose
-
-    arm = robot.arm
-    poses = np.array(
-        [
-            random_start_pose(robot.world.shape, rng, standoff=rng.uniform(-0.02, 0.03))
-            for _ in range(300)
-        ]
-    )
-    q, ok = arm.ik(poses)
-    q = q[ok]
-    Q = np.repeat(q, int(np.ceil(n / len(q))), axis=0)[:n] + rng.normal(0.0, 0.15, (n, 6))
-    return np.clip(Q, arm.lower, arm.upper)
-
-
 def validity(n_total: int) -> list[dict]:
     from tactilekit.plugins import create
     from tactilekit.sim import collision
     from tactilekit.sim.scene import make_robot
+    from tactilekit.testing import near_object_configurations
 
     rows = []
     for name in OBJECTS:
         robot = make_robot(_object(name), create("gripper", "inspire"), arm=True)
         with robot:
-            Q = near_configurations(robot, n_total // len(OBJECTS), np.random.default_rng(0))
+            Q = near_object_configurations(robot, n_total // len(OBJECTS), np.random.default_rng(0))
             t = time.perf_counter()
             model = robot.arm.spheres
             build = time.perf_counter() - t

@@ -82,9 +82,9 @@ def _shape_mesh(geom: int, dims: Any, filename: bytes) -> Any:
         sections = 32
         # a polygon circumscribing the circle, so the prism contains the cylinder
         outer = radius / np.cos(np.pi / sections)
-        if geom == p.GEOM_CYLINDER:
-            return trimesh.creation.cylinder(outer, length, sections=sections)
-        return trimesh.creation.capsule(length, outer / np.cos(np.pi / 16), count=[32, 32])
+        if geom == p.GEOM_CAPSULE:  # the prism around its cylinder and both caps
+            length += 2 * radius
+        return trimesh.creation.cylinder(outer, length, sections=sections)
     if geom == p.GEOM_MESH:
         mesh = trimesh.load(filename.decode(), force="mesh", process=False)
         return trimesh.Trimesh(
@@ -94,8 +94,9 @@ def _shape_mesh(geom: int, dims: Any, filename: bytes) -> Any:
 
 
 def _net(mesh: Any, step: float) -> np.ndarray:
-    """Points within ``step`` of every point of a convex mesh: its subdivided surface and
-    an interior grid (m, 3)."""
+    """Net points (m, 3) of a convex mesh: its surface subdivided to edges of ``step``
+    (every surface point is within ``step`` of one) and an interior grid of ``4 step``
+    (so that the parts the net is split into also span the inside)."""
     import trimesh
 
     v, _ = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=step)

@@ -11,7 +11,7 @@ from .conformance import (
     check_planner,
     sphere_patch_cloud,
 )
-from .scenes import lumpy_mesh, palm_facing
+from .scenes import lumpy_mesh, near_object_configurations, palm_facing
 
 __all__ = [
     "check_completer",
@@ -19,6 +19,7 @@ __all__ = [
     "check_gripper",
     "check_planner",
     "lumpy_mesh",
+    "near_object_configurations",
     "palm_facing",
     "sphere_patch_cloud",
 ]

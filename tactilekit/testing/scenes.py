@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -60,3 +60,37 @@ def palm_facing(position: ArrayLike, normal: ArrayLike, axis: ArrayLike) -> NDAr
     T[:3, 0], T[:3, 1], T[:3, 2] = x, np.cross(z, x), z
     T[:3, 3] = position
     return T
+
+
+def near_object_configurations(robot: Any, n: int, rng: np.random.Generator) -> NDArray:
+    """Random arm joints near the object, the post, the table or the arm itself.
+
+    IK solutions of 300 random palm poses facing the object, from 2 cm inside its
+    bounding sphere to 3 cm outside, each repeated and jittered by 0.15 rad (normal),
+    clipped to the limits: what the sphere model's conservativeness is measured on.
+
+    Parameters
+    ----------
+    robot : SimRobot
+        With an arm.
+    n : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    q : (n, 6) float64
+        rad.
+    """
+    from tactilekit.sim.scene import random_start_pose
+
+    arm = robot.arm
+    poses = np.array(
+        [
+            random_start_pose(robot.world.shape, rng, standoff=rng.uniform(-0.02, 0.03))
+            for _ in range(300)
+        ]
+    )
+    q, ok = arm.ik(poses)
+    q = q[ok]
+    Q = np.repeat(q, int(np.ceil(n / len(q))), axis=0)[:n] + rng.normal(0.0, 0.15, (n, 6))
+    return np.clip(Q, arm.lower, arm.upper)

@@ -8,26 +8,8 @@ from tactilekit.geometry.catalogue import load_object
 from tactilekit.plugins import create
 from tactilekit.sim import collision
 from tactilekit.sim._pb import p
-from tactilekit.sim.scene import make_robot, random_start_pose
-
-
-def near_object_configurations(robot, n: int, seed: int) -> np.ndarray:
-    """Random arm configurations around IK solutions of palm poses close to the object
-    (from 2 cm inside its bounding sphere to 3 cm outside), so that most of them are
-    within centimetres of the object, the post, the table or the arm itself."""
-    rng = np.random.default_rng(seed)
-    arm = robot.arm
-    poses = np.array(
-        [
-            random_start_pose(robot.world.shape, rng, standoff=rng.uniform(-0.02, 0.03))
-            for _ in range(200)
-        ]
-    )
-    q, ok = arm.ik(poses)
-    q = q[ok]
-    reps = int(np.ceil(n / len(q)))
-    Q = np.repeat(q, reps, axis=0)[:n] + rng.normal(0.0, 0.15, (n, 6))
-    return np.clip(Q, arm.lower, arm.upper)
+from tactilekit.sim.scene import make_robot
+from tactilekit.testing import near_object_configurations
 
 
 def _object(name: str):
@@ -48,7 +30,7 @@ def robot(request):
 
 
 def test_what_the_spheres_call_free_pybullet_calls_free(robot):
-    Q = near_object_configurations(robot, 5000, seed=1)
+    Q = near_object_configurations(robot, 5000, np.random.default_rng(1))
     fast = robot.arm.is_valid_fast(Q)
     exact = collision.is_valid(robot.world, Q)
     assert not np.any(fast & ~exact), np.flatnonzero(fast & ~exact)[:5]
@@ -58,7 +40,7 @@ def test_what_the_spheres_call_free_pybullet_calls_free(robot):
 
 def test_fingers_and_hand_object_follow_the_world(robot):
     arm = robot.arm
-    Q = near_object_configurations(robot, 800, seed=2)
+    Q = near_object_configurations(robot, 800, np.random.default_rng(2))
     free_touching = arm.is_valid_fast(Q, hand_object=False)
     assert not np.any(free_touching & ~collision.is_valid(robot.world, Q, hand_object=False))
     groups = list(robot.groups)
@@ -73,7 +55,7 @@ def test_fingers_and_hand_object_follow_the_world(robot):
 def test_is_valid_answers_as_pybullet_and_leaves_the_arm(robot):
     arm = robot.arm
     q0 = arm.joint_positions()
-    Q = near_object_configurations(robot, 300, seed=3)
+    Q = near_object_configurations(robot, 300, np.random.default_rng(3))
     np.testing.assert_array_equal(arm.is_valid(Q), collision.is_valid(robot.world, Q))
     np.testing.assert_array_equal(arm.joint_positions(), q0)
 
