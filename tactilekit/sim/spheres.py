@@ -668,6 +668,21 @@ class SphereModel:
         hand_pair = (ob == HAND) & (oa >= 0) & (oa < MOUNT_LINK - 1)
         keep = arm_pair | hand_pair
         self._pa, self._pb = a[keep], b[keep]
+        # the owners' pairs (link with link, gripper with link): the first broad phase
+        owners = [*COLLISION_LINKS, HAND]
+        pairs = sorted({(int(oa[i]), int(ob[i])) for i in np.flatnonzero(keep)})
+        self._owner_pair = np.array([pairs.index((int(x), int(y))) for x, y in
+                                     zip(oa[keep], ob[keep], strict=True)])  # fmt: skip
+        idx = {o: np.flatnonzero(self._owner == o) for o in owners}
+        self._oa = np.array([idx[x][0] for x, _ in pairs])  # a group of each side, for
+        self._ob = np.array([idx[y][0] for _, y in pairs])  # its frame
+        cen, rad = {}, {}
+        for o in owners:
+            g = idx[o]
+            c = _enclosing_centre(self._Gc[g])
+            cen[o], rad[o] = c, float(np.max(np.linalg.norm(self._Gc[g] - c, axis=1) + self._GR[g]))
+        self._owner_c = (np.array([cen[x] for x, _ in pairs]), np.array([cen[y] for _, y in pairs]))
+        self._owner_r = np.array([rad[x] + rad[y] for x, y in pairs])
 
     def check(self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0) -> np.ndarray:
         """(k,) bool: True where the configuration ``q`` (k, 6) is surely collision-free.
@@ -704,37 +719,43 @@ class SphereModel:
         R, t = self.chain.frames(Q)
         R, t = R.astype(np.float32), t.astype(np.float32)
         f = self._frame
-        Cw = np.einsum("kgij,gj->kgi", R[:, f], self._Gc) + t[:, f]  # (k, g, 3)
+        Cw = np.empty((k, len(f), 3), np.float32)  # group centres in the world
+        for fi in np.unique(f):
+            g = np.flatnonzero(f == fi)
+            Cw[:, g] = np.einsum("kij,gj->kgi", R[:, fi], self._Gc[g]) + t[:, fi, None]
         GR = self._GR + margin
         # the table, its post and the object: groups whose bounding sphere reaches them
-        near_table = np.zeros(Cw.shape[:2], bool)
         parts = (
             [] if self.table is None else list(zip(self.table.boxes, self.table.parts, strict=True))
         )
-        for (centre, half), _ in parts:
-            near_table |= np.all(np.abs(Cw - centre) < half + GR[:, None], axis=-1)
-        near_table &= self._on_table
+        tests = []  # (groups near it (k, g), distance of world points to it)
+        for (centre, half), part in parts:
+            near = np.all(np.abs(Cw - centre) < half + GR[:, None], axis=-1) & self._on_table
+            tests.append((near, lambda x, part=part: _Body._part_distance(part, x)))
         oc = self.object.centre
-        near_obj = np.einsum("kgi,kgi->kg", Cw - oc, Cw - oc) < (self.object.radius + GR) ** 2
+        near = np.einsum("kgi,kgi->kg", Cw - oc, Cw - oc) < (self.object.radius + GR) ** 2
         if not hand_object:
-            near_obj &= ~self._is_hand
-        kk, gg = np.nonzero((near_table | near_obj) & ~hit[:, None])
-        if len(kk):
-            X = self._spheres(R, t, kk, gg)
-            r = self._Rr[gg] + margin
-            bad = np.zeros(len(kk), bool)
-            for _, part in parts:
-                bad |= np.any(_Body._part_distance(part, X) < r, axis=1) & near_table[kk, gg]
-            rows = np.flatnonzero(near_obj[kk, gg] & ~bad)
-            if len(rows):
-                d = self.object.lower_bound(X[rows].reshape(-1, 3)).reshape(len(rows), -1)
-                bad[rows] |= np.any(d < r[rows], axis=1)
-            hit[kk[bad]] = True
+            near &= ~self._is_hand
+        tests.append((near, self.object.lower_bound))
+        for near, distance in tests:
+            kk, gg = np.nonzero(near & ~hit[:, None])
+            if len(kk):
+                X = self._spheres(R, t, kk, gg)
+                d = distance(X.reshape(-1, 3)).reshape(len(kk), -1)
+                hit[kk[np.any(d < self._Rr[gg] + margin, axis=1)]] = True
         # the other non-adjacent pairs: bounding spheres, then every sphere pair
         pa, pb = self._pa, self._pb
-        gap = Cw[:, pa] - Cw[:, pb]
-        d2 = np.einsum("kpi,kpi->kp", gap, gap)
-        kk, pp = np.nonzero((d2 < (GR[pa] + GR[pb] - margin) ** 2) & ~hit[:, None])
+        # whole links (and the whole gripper) first, then the groups of the pairs near
+        fa, fb = self._frame[self._oa], self._frame[self._ob]
+        ca, cb = self._owner_c
+        wa = np.einsum("koij,oj->koi", R[:, fa], ca) + t[:, fa]
+        wb = np.einsum("koij,oj->koi", R[:, fb], cb) + t[:, fb]
+        gap = wa - wb
+        near = np.einsum("koi,koi->ko", gap, gap) < (self._owner_r + margin) ** 2
+        kk, pp = np.nonzero(near[:, self._owner_pair] & ~hit[:, None])
+        gap = Cw[kk, pa[pp]] - Cw[kk, pb[pp]]
+        close = np.einsum("ni,ni->n", gap, gap) < (GR[pa[pp]] + GR[pb[pp]] - margin) ** 2
+        kk, pp = kk[close], pp[close]
         for lo in range(0, len(kk), 20_000):  # bounded temporaries
             ks, ps = kk[lo : lo + 20_000], pp[lo : lo + 20_000]
             ga, gb = pa[ps], pb[ps]
