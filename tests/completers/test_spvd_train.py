@@ -258,3 +258,17 @@ def test_concatenated_sources_and_bad_options():
     for bad in (dict(loss_weight="l1"), dict(cond_drop=1.0), dict(ema_decay=1.0)):
         with pytest.raises(InputError):
             train(BallSource(), "/nonexistent/never", steps=1, options=TrainOptions(**bad))
+
+
+def test_the_noise_start_weights_load_and_sample_from_noise():
+    path = ROOT / "plugins/completers/spvd/weights/spvd-noise.safetensors"
+    if not path.is_file():
+        pytest.skip("no noise-start weights in this checkout")
+    from tactilekit.testing import check_completer
+
+    completer = SPVDCompleter(path, device="cpu")
+    # The long run's EMA weights, sampled the paper's way: 20 DDIM steps from noise.
+    assert completer.prior_name is None and completer.steps == 20
+    assert completer.train_step >= 2500
+    assert json.loads(load_checkpoint(path).metadata["extra"])["weights"] == "ema"
+    check_completer(completer, n_points=256)
