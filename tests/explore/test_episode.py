@@ -1,6 +1,10 @@
 """Exploration episodes end to end on the simulator, with a fast completer."""
 
+import contextlib
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -144,10 +148,28 @@ def test_same_seed_same_episode_with_the_arm_and_ompl():
     # not the machine's load (with a 0.5 s limit this once failed in a loaded full run).
     cfg = dict(max_interactions=3, **FAST)
     a = run_episode(spec, ExploreConfig(**cfg))[0]
-    b = run_episode(spec, ExploreConfig(**cfg))[0]
+    with _cpu_hogs():  # the same episode on a machine busy with other work
+        b = run_episode(spec, ExploreConfig(**cfg))[0]
     assert [r["contacts"] for r in a.interactions] == [r["contacts"] for r in b.interactions]
-    assert a.interactions[-1].get("motion_cost") == b.interactions[-1].get("motion_cost")
-    np.testing.assert_allclose(a.belief.points, b.belief.points)
+    assert [r.get("motion_cost") for r in a.interactions] == [
+        r.get("motion_cost") for r in b.interactions
+    ]
+    np.testing.assert_array_equal(a.belief.points, b.belief.points)
+
+
+@contextlib.contextmanager
+def _cpu_hogs():
+    """One busy process per core for the duration of the block."""
+    hogs = [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        for _ in range(os.cpu_count() or 1)
+    ]
+    try:
+        yield
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
 
 
 def test_a_first_touch_too_thin_to_complete_starts_over_from_the_next_pose():
