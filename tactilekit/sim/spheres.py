@@ -308,7 +308,7 @@ class _Body:
                 self.parts.append((inv, "cylinder", (float(s[3][1]), float(s[3][0]) / 2)))
             else:
                 raise InputError(f"the sphere model has no distance to pybullet geometry {s[2]}")
-        # world-axis boxes around each part (the broad phase of :meth:`touching`)
+        # world-axis boxes around each part: the broad phase
         self.boxes = []
         for inv, kind, prm in self.parts:
             T = np.linalg.inv(inv)
@@ -316,32 +316,11 @@ class _Body:
             ext = np.abs(T[:3, :3]) @ half
             self.boxes.append((T[:3, 3], ext))
 
-    def touching(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """Which spheres (centres ``x`` (k, s, 3), radii ``r`` (s,)) reach the body: (k,) bool.
-
-        A box test on the height first (most spheres are well above the table top and
-        beside the post), the exact distance only for the few that pass it.
-        """
-        hit = np.zeros(x.shape[0], bool)
-        for (centre, half), part in zip(self.boxes, self.parts, strict=True):
-            near = np.all(np.abs(x - centre) < half + r[:, None], axis=-1)
-            kk, ss = np.nonzero(near)
-            if len(kk):
-                hit[kk[self._part_distance(part, x[kk, ss]) < r[ss]]] = True
-        return hit
-
     @staticmethod
     def _part_distance(part: tuple, x: np.ndarray) -> np.ndarray:
         inv, kind, prm = part
         local = x @ inv[:3, :3].T + inv[:3, 3]
         return _box_distance(local, prm) if kind == "box" else _cylinder_distance(local, *prm)
-
-    def distance(self, x: np.ndarray) -> np.ndarray:
-        """Signed distance of world points (..., 3) to the body."""
-        out = np.full(x.shape[:-1], np.inf)
-        for part in self.parts:
-            out = np.minimum(out, self._part_distance(part, x))
-        return out
 
 
 class _ObjectDistance:
