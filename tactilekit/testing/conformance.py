@@ -11,7 +11,6 @@ plugin got wrong; call them from your tests::
 
 from __future__ import annotations
 
-import os
 import tempfile
 import warnings
 from collections.abc import Callable
@@ -116,13 +115,14 @@ def check_gripper(gripper: Gripper) -> None:
 
     client = p.connect(p.DIRECT)
     try:
+        from ..errors import ExecutionError
+        from ..sim.world import load_gripper
+
         with tempfile.TemporaryDirectory() as tmp:
-            path = os.path.join(tmp, "gripper.urdf")
-            with open(path, "w") as f:
-                f.write(gripper.urdf())
+            # The simulator's own loader: the check sees the geometry episodes touch with.
             try:
-                body = p.loadURDF(path, useFixedBase=True, physicsClientId=client)
-            except p.error as exc:
+                body = load_gripper(gripper, client, tmp)
+            except ExecutionError as exc:
                 raise AssertionError(f"urdf() does not load in pybullet: {exc}") from None
         joints, links = {}, {p.getBodyInfo(body, physicsClientId=client)[0].decode()}
         for i in range(p.getNumJoints(body, physicsClientId=client)):
