@@ -17,6 +17,9 @@ import sys
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 SHIPPED = "plugins/completers/spvd/weights/spvd-primitives.safetensors"
+# runs/ does not outlive a checkout, so a new session's run continues from the weights
+# the last one committed (the EMA of the long run) rather than from the shipped default.
+CONTINUED = "plugins/completers/spvd/weights/spvd-noise.safetensors"
 
 
 def main() -> None:
@@ -28,7 +31,11 @@ def main() -> None:
         help="dataset directory, repeatable (default: data/primitives and, when present,"
         " data/primitives-3modes); validation uses the first one's 'val' split",
     )
-    ap.add_argument("--init", default=SHIPPED, help="weights a new run starts from ('none')")
+    ap.add_argument(
+        "--init",
+        default=CONTINUED if os.path.exists(CONTINUED) else SHIPPED,
+        help="weights a new run starts from ('none'); default: the committed long-run EMA",
+    )
     ap.add_argument("--steps", type=int, default=40_000)
     ap.add_argument("--batch-size", type=int, default=8)
     ap.add_argument("--lr", type=float, default=5e-4)
