@@ -224,10 +224,18 @@ def read_cloud(path: str | Path) -> TactileCloud:
         raise InputError(f"{path}: not a tactile cloud: {exc}") from None
 
 
-def write_cloud(path: str | Path, points: np.ndarray, normals: np.ndarray | None = None) -> None:
+def write_cloud(
+    path: str | Path,
+    points: np.ndarray,
+    normals: np.ndarray | None = None,
+    fields: dict[str, np.ndarray] | None = None,
+) -> None:
     """Write (n, 3) points (and normals) as binary PLY or NPZ, by the file's suffix.
 
-    Written atomically: a full disk or Ctrl-C leaves the previous file, never half of one.
+    ``fields`` are extra per-point (n,) arrays, such as ``interaction`` or ``time``:
+    PLY properties of type ``int`` (integer arrays) or ``double`` (the rest), NPZ
+    arrays of the same name. Written atomically: a full disk or Ctrl-C leaves the
+    previous file, never half of one.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -235,19 +243,33 @@ def write_cloud(path: str | Path, points: np.ndarray, normals: np.ndarray | None
         raise InputError(f"{path}: unsupported point-cloud format {suffix!r}; use .ply or .npz")
     path.parent.mkdir(parents=True, exist_ok=True)
     pts = np.asarray(points, np.float64)
+    extra = {k: np.asarray(v) for k, v in (fields or {}).items()}
+    for k, v in extra.items():
+        if v.shape != (len(pts),):
+            raise ValueError(f"field {k!r} has shape {v.shape}, expected ({len(pts)},)")
     if suffix == ".npz":
         arrays = {"points": pts} if normals is None else {"points": pts, "normals": normals}
         with atomic_write(path) as f:
-            np.savez(f, **arrays)
+            np.savez(f, **arrays, **extra)
         return
-    names = ["x", "y", "z"] + ([] if normals is None else ["nx", "ny", "nz"])
-    cols = pts if normals is None else np.hstack([pts, np.asarray(normals, np.float64)])
+    cols = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if normals is not None:
+        cols += [("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4")]
+    cols += [(k, "<i4" if v.dtype.kind in "biu" else "<f8") for k, v in extra.items()]
+    rows = np.empty(len(pts), np.dtype(cols))
+    for i, axis in enumerate("xyz"):
+        rows[axis] = pts[:, i]
+        if normals is not None:
+            rows["n" + axis] = np.asarray(normals, np.float64)[:, i]
+    for k, v in extra.items():
+        rows[k] = v
+    ply_type = {"<f4": "float", "<i4": "int", "<f8": "double"}
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment written by tactilekit\n"
         f"element vertex {len(pts)}\n"
-        + "".join(f"property float {n}\n" for n in names)
+        + "".join(f"property {ply_type[t]} {n}\n" for n, t in cols)
         + "end_header\n"
     )
     with atomic_write(path) as f:
         f.write(header.encode("ascii"))
-        f.write(np.ascontiguousarray(cols, "<f4").tobytes())
+        f.write(rows.tobytes())

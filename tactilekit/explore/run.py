@@ -72,7 +72,7 @@ def run_episode(
     # the sensor's draws get their own stream spawned from the episode's: the ideal model
     # draws nothing and leaves the episode exactly as it was
     robot = make_robot(shape, gripper, arm=config.arm, sensor=sensor, rng=rng.spawn(1)[0])
-    recorder = None
+    recorder = export = None
     try:
         placed = robot.shape  # the simulator's ground truth
         gt = placed.sample_surface(config.n_points, np.random.default_rng(10_000 + spec.seed))[0]
@@ -82,6 +82,9 @@ def run_episode(
             out.mkdir(parents=True, exist_ok=True)
             recorder = Recorder(out / "episode.mcap", {**spec.__dict__, **versions()})
             recorder.points(0.0, gt, "/ground_truth")
+        if out is not None:
+            export = _EpisodeExport(out, completer, on_interaction)
+            completer, on_interaction = export, export.after_interaction
         explorer = Explorer(
             robot, completer, planner, modes, mode, config, rng, gt, recorder, on_interaction
         )
@@ -90,7 +93,11 @@ def run_episode(
         others = [_start_pose(placed, k) for k in range(1, 5) if k != spec.trial % 5]
         if spec.trial % 5:
             others.insert(0, _start_pose(placed, 0))
-        result = explorer.run(_start_pose(placed, spec.trial), others)
+        try:
+            result = explorer.run(_start_pose(placed, spec.trial), others)
+        finally:
+            if export is not None:  # on Ctrl-C too: the mesh of the last belief there is
+                export.finish()
     finally:
         if recorder is not None:
             recorder.close()
@@ -108,6 +115,58 @@ def run_episode(
         (out / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
         _picture(result, gt, placed, out / "episode.png", spec)
     return result, summary
+
+
+class _EpisodeExport:
+    """Writes an episode's clouds after every interaction, and the belief mesh at the end.
+
+    It stands in for the completer (every call passes through, its cloud and belief are
+    kept) and wraps the per-interaction callback, so the files follow the episode as it
+    runs: a Ctrl-C keeps those of the interactions done. Files: ``contacts.ply``,
+    ``beliefs.ply`` (all beliefs, an ``interaction`` field), ``belief.ply`` (the last),
+    ``belief_mesh.ply``/``.obj`` (see :mod:`tactilekit.export`).
+    """
+
+    def __init__(self, out: Path, completer: Any, on_interaction: Any) -> None:
+        self.out, self.completer, self.user_callback = out, completer, on_interaction
+        self.cloud: Any = None
+        self.belief: Any = None
+        self.beliefs: list[tuple[int, Any]] = []
+
+    def __getattr__(self, name: str) -> Any:  # the completer's name, settings, ...
+        return getattr(self.completer, name)
+
+    def complete(self, cloud: Any, *args: Any, **kwargs: Any) -> Any:
+        self.cloud = cloud
+        self.belief = self.completer.complete(cloud, *args, **kwargs)
+        return self.belief
+
+    def after_interaction(self, row: dict[str, Any]) -> None:
+        from ..export import write_belief, write_beliefs, write_contacts
+
+        if self.cloud is not None and len(self.cloud):
+            write_contacts(self.out / "contacts.ply", self.cloud)
+        if self.belief is not None:
+            self.beliefs.append((int(row["interaction"]), self.belief))
+            write_beliefs(self.out / "beliefs.ply", self.beliefs)
+            write_belief(self.out / "belief.ply", self.belief)
+            self.belief = None  # a row without a new belief adds none
+        if self.user_callback is not None:
+            self.user_callback(row)
+
+    def finish(self) -> None:
+        """The final belief's mesh; a belief that does not close is reported, not fatal."""
+        import sys
+
+        from ..errors import ExecutionError, InputError
+        from ..export import write_belief_mesh
+
+        if not self.beliefs:
+            return
+        try:
+            write_belief_mesh(self.out, self.beliefs[-1][1])
+        except (ExecutionError, InputError) as exc:
+            print(f"warning: no belief mesh written: {exc}", file=sys.stderr)
 
 
 def _picture(result: EpisodeResult, gt: np.ndarray, shape: Any, path: Path, spec) -> None:

@@ -1,0 +1,166 @@
+"""Results as files other tools open: contact and belief clouds (PLY) and a belief mesh.
+
+Clouds are binary PLY with normals and per-point fields (``interaction``, ``time``), read
+by trimesh, MeshLab, Blender, Open3D and CloudCompare. The mesh is a watertight surface
+of a belief: marching cubes (PyMCubes) over a signed distance fitted to the belief's
+oriented points, cleaned and checked with trimesh.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .cloud_io import write_cloud
+from .errors import ExecutionError, InputError
+from .fileio import atomic_write
+from .types import Belief, TactileCloud
+
+#: Grid cells along the belief's longest side: 64 keeps a 2048-point mesh well under 1 s
+#: and within a fraction of a millimetre of a graspable object's belief.
+MESH_RESOLUTION = 64
+#: Nearest oriented points averaged into each grid value: enough to smooth one noisy
+#: normal away, few enough to keep thin parts.
+_MESH_K = 8
+MESH_SUFFIXES = (".ply", ".obj")
+
+
+def belief_normals(belief: Belief) -> np.ndarray:
+    """The completer's normals of ``belief``, or ones estimated from its points.
+
+    Returns
+    -------
+    normals : (m, 3) float64
+    """
+    from .completion import estimate_normals
+
+    if belief.normals is not None and np.any(belief.normals):
+        return belief.normals
+    return estimate_normals(belief.points)
+
+
+def write_contacts(path: str | Path, cloud: TactileCloud) -> None:
+    """``cloud`` as PLY: x y z, nx ny nz, ``interaction`` (touch index, int) and ``time`` (s)."""
+    write_cloud(
+        path,
+        cloud.points,
+        cloud.normals,
+        {"interaction": cloud.interaction.astype(np.int32), "time": cloud.time},
+    )
+
+
+def write_belief(path: str | Path, belief: Belief) -> None:
+    """``belief`` as PLY with normals (estimated where the completer gives none)."""
+    write_cloud(path, belief.points, belief_normals(belief))
+
+
+def write_beliefs(path: str | Path, beliefs: Sequence[tuple[int, Belief]]) -> None:
+    """Every ``(interaction, belief)`` in one PLY, told apart by an ``interaction`` field."""
+    if not beliefs:
+        raise ValueError("no beliefs to write")
+    pts = np.concatenate([b.points for _, b in beliefs])
+    nrm = np.concatenate([belief_normals(b) for _, b in beliefs])
+    index = np.concatenate([np.full(len(b.points), i, np.int32) for i, b in beliefs])
+    write_cloud(path, pts, nrm, {"interaction": index})
+
+
+def belief_mesh(
+    points: np.ndarray, normals: np.ndarray | None = None, resolution: int = MESH_RESOLUTION
+):
+    """A watertight, outward-oriented surface mesh through oriented ``points``.
+
+    The implicit is, at each grid node, the distance along the normal to the tangent
+    planes of the ``_MESH_K`` nearest points, averaged with weights falling off with
+    distance (a smoothed signed distance); its zero level is meshed by marching cubes.
+    The grid's outer layer is forced outside so the surface closes, and only the
+    largest piece is kept (stray bits from sparse regions are not the object).
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+        Surface points, m.
+    normals : (n, 3) float64 or None
+        Outward normals; estimated from ``points`` when None.
+    resolution : int
+        Grid cells along the longest side of the points' bounding box.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+        Watertight, with outward face normals (positive volume), m.
+
+    Raises
+    ------
+    InputError
+        Fewer than 4 points, or points with NaN.
+    ExecutionError
+        No closed surface could be built (points that do not bound a volume).
+    """
+    import mcubes
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from .completion import estimate_normals
+
+    pts = np.asarray(points, np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 4 or not np.isfinite(pts).all():
+        raise InputError(f"a mesh needs at least 4 finite (n, 3) points, got {pts.shape}")
+    nrm = estimate_normals(pts) if normals is None else np.asarray(normals, np.float64)
+    nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    lo, hi = pts.min(0), pts.max(0)
+    step = float((hi - lo).max()) / max(int(resolution), 8)
+    if step <= 0:
+        raise InputError("a mesh needs points that span a volume; all points coincide")
+    lo, hi = lo - 3 * step, hi + 3 * step
+    axes = [np.arange(a, b + step / 2, step) for a, b in zip(lo, hi, strict=True)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    tree = cKDTree(pts)
+    # Far from the points only the sign matters, and the nearest tangent plane gives it;
+    # the smoothed average is computed only in the band where the surface can run.
+    d1, i1 = tree.query(grid, k=1, workers=-1)
+    sdf = np.einsum("gi,gi->g", grid - pts[i1], nrm[i1])
+    spacing = float(np.median(tree.query(pts, k=2)[0][:, 1]))
+    band = np.flatnonzero(d1 < 2 * step + spacing)
+    dist, idx = tree.query(grid[band], k=min(_MESH_K, len(pts)), workers=-1)
+    plane = np.einsum("gki,gki->gk", grid[band, None, :] - pts[idx], nrm[idx])
+    # weights fall off past the spacing of the points, so the nearest planes decide
+    w = np.exp(-((dist / max(spacing * 2.0, step)) ** 2)) + 1e-12
+    sdf[band] = (w * plane).sum(1) / w.sum(1)
+    vol = sdf.reshape([len(a) for a in axes])
+    edge = 2 * step  # the grid's skin is outside: the surface cannot run off the grid
+    vol[[0, -1]] = vol[:, [0, -1]] = vol[:, :, [0, -1]] = edge
+    # A node exactly on the surface (a flat face on a grid plane) gives triangles of zero
+    # area, which trimesh drops, opening holes; nudged outside it gives none.
+    vol[np.abs(vol) < 1e-6 * step] = 1e-6 * step
+    verts, faces = mcubes.marching_cubes(vol, 0.0)
+    if not len(faces):
+        raise ExecutionError("no surface found: the points bound no volume")
+    mesh = trimesh.Trimesh(verts * step + lo, faces, process=True)
+    parts = mesh.split(only_watertight=True)
+    if not len(parts):
+        raise ExecutionError("the belief surface did not close into a watertight mesh")
+    mesh = max(parts, key=lambda m: abs(m.volume))
+    if mesh.volume < 0:  # marching cubes winds faces inward for an inside-negative field
+        mesh.invert()
+    return mesh
+
+
+def write_mesh(path: str | Path, mesh) -> None:
+    """``mesh`` as PLY (binary) or OBJ, by suffix, written atomically."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise InputError(f"{path}: unsupported mesh format {suffix!r}; use .ply or .obj")
+    data = mesh.export(file_type=suffix[1:])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(path) as f:
+        f.write(data if isinstance(data, bytes) else data.encode("utf-8"))
+
+
+def write_belief_mesh(out_dir: str | Path, belief: Belief, stem: str = "belief_mesh") -> None:
+    """``belief_mesh.ply`` and ``belief_mesh.obj`` of ``belief`` in ``out_dir``."""
+    mesh = belief_mesh(belief.points, belief_normals(belief))
+    for suffix in MESH_SUFFIXES:
+        write_mesh(Path(out_dir) / f"{stem}{suffix}", mesh)
