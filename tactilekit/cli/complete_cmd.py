@@ -41,6 +41,12 @@ def complete(
         1, "--samples", min=1, max=MAX_SAMPLES, help="Samples drawn in one batch."
     ),
     seed: Seed = 0,
+    mesh: Path | None = typer.Option(
+        None,
+        "--mesh",
+        parser=local_path,
+        help="Also write a watertight surface mesh of the result: .ply or .obj.",
+    ),
 ) -> None:
     """Complete a sparse tactile cloud into a dense shape (normals estimated if missing)."""
     import numpy as np
@@ -66,6 +72,12 @@ def complete(
         raise InputError(f"{input}: {exc}") from None
     samples_out = out.with_suffix(".samples.npz")
     output_path(out, "--out", inputs=[input])
+    if mesh is not None:
+        from ..export import MESH_SUFFIXES
+
+        if mesh.suffix.lower() not in MESH_SUFFIXES:
+            raise InputError(f"--mesh {mesh}: unsupported mesh format; use .ply or .obj")
+        output_path(mesh, "--mesh", inputs=[input, out])
     if samples > 1:
         output_path(samples_out, "samples file", inputs=[input])
     model = create("completer", completer)
@@ -76,6 +88,13 @@ def complete(
 
         with atomic_write(samples_out) as f:
             np.savez(f, samples=belief.samples)
+    mesh_data = {}
+    if mesh is not None:
+        from ..export import belief_mesh, belief_normals, write_mesh
+
+        surface = belief_mesh(belief.points, belief_normals(belief))
+        write_mesh(mesh, surface)
+        mesh_data = {"mesh": str(mesh), "mesh_faces": len(surface.faces)}
     data = {
         "input_points": len(cloud),
         "output_points": len(belief.points),
@@ -83,11 +102,13 @@ def complete(
         "completer": completer,
         "time_s": belief.info["time_s"],
         "out": str(out),
+        **mesh_data,
     }
     ui.result(
         data,
         lambda c: c.print(
             f"{len(cloud)} contacts -> {len(belief.points)} points ({completer}) -> {out}"
+            + (f", mesh -> {mesh}" if mesh is not None else "")
         ),
     )
 

@@ -46,7 +46,8 @@ def touch(
     seed: Seed = 0,
     sensor: Sensor = defaults.DEFAULT_SENSOR,
 ) -> None:
-    """Touch an object once; print contact count and volume; write touch.png and touch.mcap."""
+    """Touch an object once; print contact count and volume; write touch.png, touch.mcap
+    and contacts.ply (the input of ``tactilekit complete``)."""
     from ..errors import InputError
     from ..geometry.catalogue import check_object, load_object
     from ..plugins import create, get_registry
@@ -96,6 +97,16 @@ def touch(
             "sensor": sensor_model.name,
         },
     )
+    frame = result.interaction.frame
+    contacts = out / "contacts.ply"
+    if len(frame):
+        from ..export import write_contacts
+        from ..types import TactileCloud
+
+        write_contacts(contacts, TactileCloud().add(frame))
+        files["contacts_file"] = str(contacts)
+    else:  # an earlier touch's contacts in the same folder are not this touch's
+        contacts.unlink(missing_ok=True)
     data = {**result.summary(), **files, "object": shape.name, "gripper": grip.name, "seed": seed}
     if not result.interaction.contact:
         ui.log(
