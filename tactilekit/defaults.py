@@ -20,8 +20,15 @@ DEFAULT_OBJECT = "ball-small"
 #: sensing the simulator always had, ``realistic`` the RH56DFTP as argued in docs/simulator.md.
 DEFAULT_SENSOR = "realistic"
 
-#: Chamfer distance between consecutive beliefs under which an episode has converged,
-#: m, and how many consecutive beliefs must stay under it (section IV-A).
+#: When an episode has converged (section IV-A; :mod:`tactilekit.explore.convergence`).
+#: ``relative``: K consecutive beliefs whose changes above the sampling floor stay under
+#: CONVERGENCE_FRACTION of the belief's bounding-box diagonal. Late changes of the first
+#: benchmark were 1.6-3.3 % of the diagonal raw, of which a 2048-point sampling floor of
+#: 1.2-2.5 mm is about 1-1.6 %: 2 % passes every object's steady state, and a touch that
+#: moves the belief (early raw changes of tens of mm) is far above it.
+#: ``absolute``: the earlier rule, K raw changes under CONVERGENCE_THRESHOLD metres.
+CONVERGENCE_RULE = "relative"
+CONVERGENCE_FRACTION = 0.02
 CONVERGENCE_THRESHOLD = 0.002
 CONVERGENCE_K = 3
 #: Explore with the UR5e (IK and planning) rather than a floating hand.

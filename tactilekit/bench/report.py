@@ -20,13 +20,25 @@ PAPER_TABLE = defaults.PAPER_TABLE
 PAPER_MODES = defaults.PAPER_MODES
 
 
+def paper_measures(agg: dict[str, Any]) -> tuple[str, str]:
+    """The keys of ``agg`` that measure what the paper's Table I does, where the results
+    carry them: Chamfer on the dense ground truth (else on the 2048-point one) divided by
+    the bounding-box diagonal, and the accumulated cloud's volume per interaction (else
+    the older per-touch mean)."""
+    chamfer = "chamfer_dense_norm" if agg.get("chamfer_dense_norm") else "chamfer_norm"
+    volume = "cloud_volume_mm3" if agg.get("cloud_volume_mm3") else "volume_mm3"
+    return chamfer, volume
+
+
 def beside_paper(agg: dict[str, Any]) -> str:
     """Table I of this run beside the paper's, per object and mode: normalised Chamfer
-    (ours: Chamfer / ground-truth bounding-box diagonal), interactions, contact volume."""
+    (ours: Chamfer / ground-truth bounding-box diagonal), interactions, contact volume
+    (see :func:`paper_measures` for which of ours)."""
+    chamfer, volume = paper_measures(agg)
     metrics = (
-        ("chamfer_norm", 0, "{:.3f}"),
+        (chamfer, 0, "{:.3f}"),
         ("interactions", 3, "{:.1f}"),
-        ("volume_mm3", 6, "{:.0f}"),
+        (volume, 6, "{:.0f}"),
     )
     head = ["object"]
     for label in ("Chamfer", "interactions", "volume mm^3"):
@@ -85,6 +97,15 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, fl
                 acc["chamfer_norm"][obj][arm].append(last["chamfer_norm"])
         acc["interactions"][obj][arm].append(r["interactions"])
         acc["volume_mm3"][obj][arm].append(r["contact_volume_per_interaction_mm3"])
+        # the paper's measures, in results that carry them
+        for key, summary_key in (
+            ("cloud_volume_mm3", "cloud_volume_per_interaction_mm3"),
+            ("chamfer_dense_mm", "final_chamfer_dense_mm"),
+            ("chamfer_dense_norm", "final_chamfer_dense_norm"),
+            ("chamfer_model_frame", "final_chamfer_model_frame"),
+        ):
+            if r.get(summary_key) is not None:
+                acc[key][obj][arm].append(r[summary_key])
     return {
         m: {o: {a: float(np.mean(v)) for a, v in d.items()} for o, d in objs.items()}
         for m, objs in acc.items()
@@ -126,8 +147,27 @@ def table_markdown(agg: dict[str, Any], arms: list[str]) -> str:
     return "\n".join(lines)
 
 
+def gain_pct(baseline: float, x: float, formula: str = "paper") -> float:
+    """How much better ``x`` is than ``baseline`` for a lower-is-better measure, percent.
+
+    ``paper``: ``100 (baseline / x - 1)``, the formula of the paper's 34 % and 55 %
+    (how many times the baseline's amount, less one); ``reduction``: ``100 (1 - x /
+    baseline)``, the share of the baseline's amount saved. The same pair of numbers
+    reads larger under ``paper``: 11.2 vs 8.4 interactions is 33 % or 25 %.
+    """
+    if formula == "paper":
+        return 100.0 * (baseline / x - 1.0)
+    if formula == "reduction":
+        return 100.0 * (1.0 - x / baseline)
+    raise InputError(f"formula must be 'paper' or 'reduction', got {formula!r}")
+
+
 def headline(agg: dict[str, Any]) -> dict[str, float | None]:
-    """Fewer interactions and accuracy improvement of the dynamic modes over grasping."""
+    """Fewer interactions and accuracy improvement of the dynamic modes over grasping.
+
+    ``*_pct`` are reductions, ``1 - dynamic / GR`` (the figures of earlier reports);
+    ``*_paper_pct`` use the paper's formula, ``GR / dynamic - 1`` (:func:`gain_pct`).
+    """
 
     def mean(metric: str, arm: str) -> float | None:
         vals = [d[arm] for d in agg.get(metric, {}).values() if arm in d]
@@ -142,11 +182,15 @@ def headline(agg: dict[str, Any]) -> dict[str, float | None]:
     out: dict[str, float | None] = {
         "fewer_interactions_pct": None,
         "accuracy_improvement_pct": None,
+        "fewer_interactions_paper_pct": None,
+        "accuracy_improvement_paper_pct": None,
     }
-    if gr_i and dyn_i:
-        out["fewer_interactions_pct"] = 100.0 * (1.0 - np.mean(dyn_i) / gr_i)
-    if gr_c and dyn_c:
-        out["accuracy_improvement_pct"] = 100.0 * (1.0 - np.mean(dyn_c) / gr_c)
+    if gr_i and dyn_i and np.mean(dyn_i) > 0:
+        out["fewer_interactions_pct"] = gain_pct(gr_i, float(np.mean(dyn_i)), "reduction")
+        out["fewer_interactions_paper_pct"] = gain_pct(gr_i, float(np.mean(dyn_i)))
+    if gr_c and dyn_c and np.mean(dyn_c) > 0:
+        out["accuracy_improvement_pct"] = gain_pct(gr_c, float(np.mean(dyn_c)), "reduction")
+        out["accuracy_improvement_paper_pct"] = gain_pct(gr_c, float(np.mean(dyn_c)))
     return out
 
 
@@ -310,16 +354,36 @@ def report(results_path: str | Path, out: str | Path) -> dict[str, Any]:
         "",
         table,
         "",
-        "| headline | this run | paper |",
-        "|---|---|---|",
+        "| headline | this run, paper's formula GR/x - 1 | paper | this run, 1 - x/GR |",
+        "|---|---|---|---|",
         f"| fewer interactions, dynamic modes vs {defaults.BASELINE_MODE} |"
-        f" {_pct(head['fewer_interactions_pct'])} | {PAPER['fewer_interactions_pct']} % |",
-        f"| accuracy improvement (Chamfer) | {_pct(head['accuracy_improvement_pct'])}"
-        f" | {PAPER['accuracy_improvement_pct']} % |",
+        f" {_pct(head['fewer_interactions_paper_pct'])} | {PAPER['fewer_interactions_pct']} % |"
+        f" {_pct(head['fewer_interactions_pct'])} |",
+        f"| accuracy improvement (Chamfer) | {_pct(head['accuracy_improvement_paper_pct'])}"
+        f" | {PAPER['accuracy_improvement_pct']} % | {_pct(head['accuracy_improvement_pct'])} |",
         "",
     ]
     stats = episode_stats(ok)
-    md += ["", "Beside the paper's Table I (real robot):", "", beside_paper(agg), ""]
+    chamfer_key, volume_key = paper_measures(agg)
+    md += [
+        "",
+        "Beside the paper's Table I (real robot); Chamfer here is "
+        + (
+            "on a 16 384-point ground truth"
+            if chamfer_key == "chamfer_dense_norm"
+            else "on a 2048-point ground truth"
+        )
+        + " / its bounding-box diagonal, contact volume "
+        + (
+            "the accumulated cloud at 1 mm / interactions (the paper's)"
+            if volume_key == "cloud_volume_mm3"
+            else "the mean of per-touch volumes (not the paper's measure)"
+        )
+        + ":",
+        "",
+        beside_paper(agg),
+        "",
+    ]
     md += [
         "| arm | trials | converged | stop reasons | touches that sensed nothing |",
         "|---|---|---|---|---|",

@@ -38,6 +38,10 @@ from ..types import Belief, TactileCloud, Trajectory
 from .candidates import CandidateConfig, Candidates, information_gain, sample_candidates
 from .convergence import Convergence
 
+#: Ground-truth points of the dense Chamfer distance (issue 13: >= 10 000, so the
+#: ground truth's own sampling adds little to the distance).
+DENSE_GT_POINTS = 16384
+
 #: Per-joint weights of C_motion: the base and shoulder move the most mass.
 DEFAULT_JOINT_WEIGHTS = (1.0, 1.0, 1.0, 0.5, 0.5, 0.5)
 
@@ -54,6 +58,8 @@ class ExploreConfig:
     joint_weights: tuple[float, ...] = DEFAULT_JOINT_WEIGHTS
     convergence_threshold: float = defaults.CONVERGENCE_THRESHOLD
     convergence_k: int = defaults.CONVERGENCE_K
+    convergence_rule: str = defaults.CONVERGENCE_RULE  # or "absolute", the earlier rule
+    convergence_fraction: float = defaults.CONVERGENCE_FRACTION
     # A planning query ends after this many validity checks, not at a deadline, so a
     # seeded episode plans the same on any machine under any load. RRTConnect solves a
     # feasible arm query in 300-1200 checks (about 0.1-0.4 s unloaded); one it has not
@@ -70,11 +76,21 @@ class ExploreConfig:
     start_direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
     start_yaw: float = 0.0
 
+    def convergence(self) -> Convergence:
+        """A fresh stopping rule of this configuration."""
+        return Convergence(
+            self.convergence_threshold,
+            self.convergence_k,
+            self.convergence_rule,
+            self.convergence_fraction,
+        )
+
     def __post_init__(self) -> None:
         if self.policy not in ("coverage", "spread"):
             raise InputError(f"policy must be 'coverage' or 'spread', got {self.policy!r}")
         if self.max_interactions < 1:
             raise InputError("max_interactions must be at least 1")
+        self.convergence()  # a bad rule, k or threshold fails here, not mid-episode
         if self.policy == "spread" and self.n_samples < 2:
             self.n_samples = 4
 
@@ -121,6 +137,16 @@ class EpisodeResult:
             "final_chamfer_mm": last.get("chamfer_mm"),
             "final_fscore": last.get("fscore"),
             "contact_volume_per_interaction_mm3": float(np.mean(vols)) if vols else 0.0,
+            # the paper's: the accumulated cloud's volume, divided by the interactions
+            "cloud_volume_mm3": last.get("cloud_volume_mm3", 0.0),
+            "cloud_volume_per_interaction_mm3": (
+                last.get("cloud_volume_mm3", 0.0) / self.n_interactions
+                if self.n_interactions
+                else 0.0
+            ),
+            "final_chamfer_dense_mm": last.get("chamfer_dense_mm"),
+            "final_chamfer_dense_norm": last.get("chamfer_dense_norm"),
+            "final_chamfer_model_frame": last.get("chamfer_model_frame"),
             "wall_time_s": self.wall_time,
         }
 
@@ -394,13 +420,15 @@ class Explorer:
         from ..geometry.metrics import (
             chamfer_distance,
             contact_volume,
+            dense_chamfer,
             fscore,
             normalized_chamfer,
         )
 
         cfg = self.cfg
         t_start = time.perf_counter()
-        conv = Convergence(cfg.convergence_threshold, cfg.convergence_k)
+        conv = cfg.convergence()
+        dense_gt = self._dense_ground_truth()
         completion_seed = int(self.rng.integers(2**31))
         self.robot.reset_palm_pose(start_pose)
         # A selecting mode (adaptive) names the concrete mode of each touch.
@@ -425,6 +453,8 @@ class Explorer:
                 "contacts": len(frame),
                 "contact_volume_mm3": contact_volume(frame.points) * 1e9 if len(frame) else 0.0,
                 "total_contacts": len(cloud),
+                # the paper's measure: the accumulated cloud voxelised at 1 mm
+                "cloud_volume_mm3": contact_volume(cloud.points) * 1e9 if len(cloud) else 0.0,
             }
             if decision is not None:
                 row.update(
@@ -472,12 +502,16 @@ class Explorer:
                 row["chamfer_mm"] = 1000.0 * chamfer_distance(belief.points, self.gt)
                 row["chamfer_norm"] = normalized_chamfer(belief.points, self.gt)
                 row["fscore"] = fscore(belief.points, self.gt, 0.005)[0]
+            if dense_gt is not None:
+                row.update(dense_chamfer(belief.points, dense_gt, cloud.points))
             # A touch that measured nothing leaves the belief as it was: that is no
             # evidence of convergence, so it does not count towards the K beliefs.
             converged = conv.update(belief.points) if len(frame) else False
-            row["belief_change_mm"] = (
-                1000.0 * conv.history[-1] if conv.history and len(frame) else None
-            )
+            changed = bool(conv.history) and bool(len(frame))
+            row["belief_change_mm"] = 1000.0 * conv.history[-1] if changed else None
+            if changed and conv.rule == "relative":
+                row["belief_change_above_floor_mm"] = 1000.0 * conv.above_floor[-1]
+                row["convergence_threshold_mm"] = 1000.0 * conv.thresholds[-1]
             if converged:
                 row["wall_time_s"] = time.perf_counter() - t0
                 rows.append(row)
@@ -514,6 +548,17 @@ class Explorer:
             stop == "converged",
             time.perf_counter() - t_start,
             _config_dict(cfg),
+        )
+
+    def _dense_ground_truth(self) -> np.ndarray | None:
+        """The simulator's object sampled with DENSE_GT_POINTS points (None without a
+        ground truth or a shape to sample), from its own seed: the episode's draws stay
+        as they were."""
+        shape = getattr(self.robot, "shape", None)
+        if self.gt is None or not hasattr(shape, "sample_surface"):
+            return None
+        return np.asarray(
+            shape.sample_surface(DENSE_GT_POINTS, np.random.default_rng(20_000))[0], np.float64
         )
 
     def _emit(self, row, pose, frame, belief, cloud, cand) -> None:

@@ -20,6 +20,7 @@ __all__ = [
     "chamfer_distance",
     "contact_volume",
     "coverage_distance",
+    "dense_chamfer",
     "fscore",
     "nearest_distances",
     "normalized_chamfer",
@@ -118,6 +119,53 @@ def normalized_chamfer(pred: ArrayLike, gt: ArrayLike, by: Normalization | None 
     if size <= 0:
         raise InputError("the ground truth has zero size")
     return chamfer_distance(pred, g) / size
+
+
+#: Fewest ground-truth points of :func:`dense_chamfer`: with fewer, the ground truth's own
+#: sampling spacing is a visible part of the distance.
+DENSE_MIN_POINTS = 10_000
+
+
+def dense_chamfer(
+    pred: ArrayLike, gt_dense: ArrayLike, cloud: ArrayLike | None = None
+) -> dict[str, float]:
+    """Chamfer distance of a belief to a dense ground-truth sample, three ways.
+
+    Parameters
+    ----------
+    pred : (n, 3) float64
+      The belief, metres.
+    gt_dense : (m, 3) float64
+      The ground-truth surface sampled with m >= 10 000 points, metres.
+    cloud : (k, 3) float64 or None
+      The tactile cloud the belief was completed from: its eq. 2 scale (lambda = 1)
+      gives the distance in the completion model's normalised frame, the frame of the
+      paper's normalised Chamfer (eqs. 1-2). None, or a cloud too small or degenerate
+      to fit, leaves that figure out.
+
+    Returns
+    -------
+    figures : dict
+      ``chamfer_dense_mm`` (millimetres), ``chamfer_dense_norm`` (divided by the ground
+      truth's bounding-box diagonal) and, with ``cloud``, ``chamfer_model_frame``.
+    """
+    g = as_cloud(gt_dense, "dense ground truth")
+    if len(g) < DENSE_MIN_POINTS:
+        raise InputError(
+            f"a dense Chamfer distance needs >= {DENSE_MIN_POINTS} ground-truth points,"
+            f" got {len(g)}"
+        )
+    cd = chamfer_distance(pred, g)
+    size = float(np.linalg.norm(g.max(axis=0) - g.min(axis=0)))
+    if size <= 0:
+        raise InputError("the ground truth has zero size")
+    out = {"chamfer_dense_mm": 1000.0 * cd, "chamfer_dense_norm": cd / size}
+    if cloud is not None:
+        try:
+            out["chamfer_model_frame"] = cd / fit_normalization(cloud).scale
+        except InputError:
+            pass  # too few or coincident contacts: no frame to measure in
+    return out
 
 
 def fscore(pred: ArrayLike, gt: ArrayLike, threshold: float) -> tuple[float, float, float]:

@@ -30,6 +30,12 @@ def test_floating_episode_gathers_and_improves(tmp_path):
     assert 1 <= res.n_interactions <= 4 and len(rows) == res.n_interactions
     assert rows[0]["contacts"] > 0 and rows[-1]["total_contacts"] >= rows[0]["contacts"]
     assert all("chamfer_mm" in r for r in rows)
+    # the paper's measures beside ours: the accumulated cloud's volume never shrinks, and
+    # the dense Chamfer comes with every belief
+    vols = [r["cloud_volume_mm3"] for r in rows]
+    assert vols[0] > 0 and vols == sorted(vols)
+    assert all(r["chamfer_dense_mm"] > 0 for r in rows if "chamfer_mm" in r)
+    assert res.summary()["cloud_volume_per_interaction_mm3"] == vols[-1] / len(rows)
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved["stop_reason"] == res.stop_reason
     assert saved["spec"]["seed"] == 1 and "torch" in saved["versions"]
