@@ -269,10 +269,17 @@ def figures(results: list[dict[str, Any]], agg: dict[str, Any], arms: list[str],
 
     out.mkdir(parents=True, exist_ok=True)
     paths = []
+    volume = paper_measures(agg)[1]
     for key, label, name in (
         ("chamfer_mm", "final Chamfer distance (mm)", "fig6a_chamfer"),
         ("interactions", "interactions to converge", "fig6b_interactions"),
-        ("volume_mm3", "contact volume per interaction (mm^3)", "fig6c_contact_volume"),
+        (
+            volume,
+            "accumulated contact volume / interactions (mm^3)"
+            if volume == "cloud_volume_mm3"
+            else "contact volume per interaction (mm^3)",
+            "fig6c_contact_volume",
+        ),
     ):
         table = agg.get(key, {})
         fig, ax = plt.subplots(figsize=(5, 3.6))
