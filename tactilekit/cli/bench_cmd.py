@@ -198,8 +198,12 @@ def report(
         console.print(data["table"], markup=False, highlight=False)
         h = data["headline"]
         console.print(
-            f"fewer interactions: {_pct(h['fewer_interactions_pct'])} (paper 34 %),"
-            f" accuracy improvement: {_pct(h['accuracy_improvement_pct'])} (paper 55 %)",
+            # The paper's 34 % and 55 % are GR / dynamic - 1; the other formula is shown
+            # beside it, labelled, never in its place.
+            f"fewer interactions (GR/x - 1): {_pct(h['fewer_interactions_paper_pct'])}"
+            f" (paper 34 %; 1 - x/GR: {_pct(h['fewer_interactions_pct'])}),"
+            f" accuracy improvement (GR/x - 1): {_pct(h['accuracy_improvement_paper_pct'])}"
+            f" (paper 55 %; 1 - x/GR: {_pct(h['accuracy_improvement_pct'])})",
             markup=False,
             highlight=False,
         )

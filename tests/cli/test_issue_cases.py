@@ -262,7 +262,9 @@ def test_report_headline_is_rounded(tmp_path, capsys):
         )
     assert main(["report", str(store), "--out", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
-    assert "fewer interactions: 30 %" in out and "accuracy improvement: 7 %" in out
+    # GR 10 -> 7 interactions: the paper's GR/x - 1 is 43 %, 1 - x/GR is 30 %.
+    assert "fewer interactions (GR/x - 1): 43 %" in out and "1 - x/GR: 30 %" in out
+    assert "accuracy improvement (GR/x - 1): 8 %" in out and "1 - x/GR: 7 %" in out
     assert not re.search(r"\d\.\d{3,} %", out + (tmp_path / "rep" / "report.md").read_text())
 
 
