@@ -96,7 +96,8 @@ def belief_mesh(
     InputError
         Fewer than 4 points, or points with NaN.
     ExecutionError
-        No closed surface could be built (points that do not bound a volume).
+        No closed surface could be built. An open belief (a patch, a bowl) is not an
+        error: it gets a thin closed shell around it.
     """
     import mcubes
     import trimesh
@@ -117,17 +118,15 @@ def belief_mesh(
     axes = [np.arange(a, b + step / 2, step) for a, b in zip(lo, hi, strict=True)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     tree = cKDTree(pts)
-    # Far from the points only the sign matters, and the nearest tangent plane gives it;
-    # the smoothed average is computed only in the band where the surface can run.
-    d1, i1 = tree.query(grid, k=1, workers=-1)
-    sdf = np.einsum("gi,gi->g", grid - pts[i1], nrm[i1])
+    dist, idx = tree.query(grid, k=min(_MESH_K, len(pts)), workers=-1)
+    plane = np.einsum("gki,gki->gk", grid[:, None, :] - pts[idx], nrm[idx])
+    # Weights fall off past the spacing of the points, so near the surface the nearest
+    # planes decide; far from it they even out, and the sign is a vote of all k, so one
+    # misoriented normal cannot flip a cone of space.
     spacing = float(np.median(tree.query(pts, k=2)[0][:, 1]))
-    band = np.flatnonzero(d1 < 2 * step + spacing)
-    dist, idx = tree.query(grid[band], k=min(_MESH_K, len(pts)), workers=-1)
-    plane = np.einsum("gki,gki->gk", grid[band, None, :] - pts[idx], nrm[idx])
-    # weights fall off past the spacing of the points, so the nearest planes decide
-    w = np.exp(-((dist / max(spacing * 2.0, step)) ** 2)) + 1e-12
-    sdf[band] = (w * plane).sum(1) / w.sum(1)
+    w = np.exp(-((dist / max(spacing * 2.0, step)) ** 2))
+    w = np.where(w.sum(1, keepdims=True) > 1e-9, w, 1.0)
+    sdf = (w * plane).sum(1) / w.sum(1)
     vol = sdf.reshape([len(a) for a in axes])
     edge = 2 * step  # the grid's skin is outside: the surface cannot run off the grid
     vol[[0, -1]] = vol[:, [0, -1]] = vol[:, :, [0, -1]] = edge

@@ -124,3 +124,16 @@ def test_interrupted_episode_keeps_the_files_of_touches_done(tmp_path):
     assert set(contacts["interaction"].tolist()) == {0}
     assert (tmp_path / "belief.ply").is_file()
     assert trimesh.load(tmp_path / "belief_mesh.ply", force="mesh").is_watertight
+
+
+def test_open_belief_gets_a_thin_shell_not_the_grid_walls():
+    u = _sphere(1500)
+    down = u[:, 2] < 0
+    bowl = 0.03 * u[down]  # a hemisphere: no volume of its own
+    mesh = belief_mesh(bowl, u[down])
+    assert mesh.is_watertight and mesh.volume > 0
+    # around the bowl, not closed by the grid's skin far from it
+    assert np.all(mesh.bounds[1] - mesh.bounds[0] < 0.066)
+    assert mesh.bounds[1][2] < 0.005
+    _, dist, _ = trimesh.proximity.closest_point(mesh, bowl)
+    assert dist.mean() < 1e-3
