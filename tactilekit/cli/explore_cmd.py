@@ -51,7 +51,8 @@ def explore(
 ) -> None:
     """Explore an object by touch until the predicted shape converges.
 
-    Writes episode.mcap (open it in Foxglove), summary.json and episode.png to --out.
+    Writes episode.mcap (open it in Foxglove), summary.json, episode.png, the contacts
+    and beliefs as PLY and the final belief as a mesh (PLY, OBJ) to --out.
     """
     from ..explore.episode import ExploreConfig
     from ..explore.run import EpisodeSpec, run_episode
@@ -103,6 +104,17 @@ def explore(
         "recording": str(out / "episode.mcap"),
         "summary": str(out / "summary.json"),
         "picture": str(out / "episode.png"),
+        "exports": [
+            str(out / name)
+            for name in (
+                "contacts.ply",
+                "belief.ply",
+                "beliefs.ply",
+                "belief_mesh.ply",
+                "belief_mesh.obj",
+            )
+            if (out / name).is_file()
+        ],
     }
 
     def render(console: Console) -> None:
@@ -122,6 +134,9 @@ def explore(
         )
         console.print(t)
         console.print(f"-> {data['recording']}, {data['summary']}, {data['picture']}")
+        if data["exports"]:
+            names = ", ".join(Path(f).name for f in data["exports"])
+            console.print(f"   and {names} (docs/outputs.md)", markup=False, highlight=False)
 
     ui.result(data, render)
     if summary["stop_reason"] == "no-contact":
