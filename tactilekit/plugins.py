@@ -393,20 +393,18 @@ def load_registry(
 
     def add_plugin(provider: Provider, load: Callable[[], Any], internal: bool = False) -> None:
         item = None if internal else blocking_item(provider)
+        if item is not None:
+            matched.add(item)
+            registry.disabled_plugins.append((provider, item))
         try:
             obj = load()
         except Exception as exc:  # a broken plugin must not break the others
             if item is None:
                 registry.add_broken(provider, _describe(exc))
-            else:
-                matched.add(item)
-                registry.disabled_plugins.append((provider, item))
             return
         if item is not None:
             # Not registered, but its names are read so that asking for one says it is
             # disabled rather than unknown.
-            matched.add(item)
-            registry.disabled_plugins.append((provider, item))
             set_aside.append((provider, obj, item))
             return
         problem = api_problem(obj)
@@ -434,8 +432,9 @@ def load_registry(
             )
     if entry_points:
         # Built-ins first whatever the install order: a name they register is theirs.
-        for ep in sorted(_entry_points(), key=lambda ep: not _is_own(_provider(ep))):
-            add_plugin(_provider(ep), ep.load)
+        found = [(_provider(ep), ep) for ep in _entry_points()]
+        for provider, ep in sorted(found, key=lambda pe: not _is_own(pe[0])):
+            add_plugin(provider, ep.load)
     for name, obj in plugins or ():
         add_plugin(Provider(name), lambda obj=obj: obj)
 
