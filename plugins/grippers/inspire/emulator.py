@@ -278,7 +278,7 @@ class HandEmulator:
         reg = R.register(name)
         with self._lock:
             self._advance()
-            return [self._mem[reg.field(i)] for i in range(reg.count)]
+            return self._get(reg)
 
     # ------------------------------------------------------------------- internals
 
