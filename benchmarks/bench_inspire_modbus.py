@@ -24,6 +24,7 @@ import json
 import time
 
 import numpy as np
+from _common import median_time
 
 
 def _rate(fn, seconds: float) -> tuple[float, int]:
@@ -62,18 +63,14 @@ def main() -> None:
                 per_frame = (hand.requests - d0, emu.requests - s0)
                 fps, n = _rate(hand.read_taxels, args.seconds)
                 fps_frame, _ = _rate(lambda h=hand: h.taxel_frame(poses), args.seconds)
-                rtt = []
-                for _ in range(200):
-                    t = time.perf_counter()
-                    hand.angles()
-                    rtt.append(time.perf_counter() - t)
+                rtt = median_time(hand.angles, 200)
                 out[label] = {
                     "requests_per_frame_driver": per_frame[0],
                     "requests_per_frame_server": per_frame[1],
                     "read_taxels_fps": round(fps, 1),
                     "taxel_frame_fps": round(fps_frame, 1),
                     "frames_timed": n,
-                    "request_rtt_ms_median": round(1e3 * float(np.median(rtt)), 3),
+                    "request_rtt_ms_median": round(1e3 * rtt, 3),
                 }
     if args.json:
         print(json.dumps(out, indent=2))
