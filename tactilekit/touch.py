@@ -40,17 +40,6 @@ def check_direction(direction: np.ndarray, what: str = "direction") -> np.ndarra
     return d / n
 
 
-def _check_pose(pose: np.ndarray) -> None:
-    T = np.asarray(pose, dtype=float)
-    if T.shape != (4, 4) or not np.isfinite(T).all():
-        raise InputError(f"start_pose must be a finite (4, 4) pose, got shape {T.shape}")
-    R = T[:3, :3]
-    if not (np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.allclose(T[3], [0, 0, 0, 1])):
-        raise InputError(
-            "start_pose must be a rigid transform (orthonormal rotation, last row 0 0 0 1)"
-        )
-
-
 @dataclass
 class TouchResult:
     interaction: Interaction
@@ -97,12 +86,15 @@ def touch(
       or an ``rng`` that is not a numpy Generator; checked before the world is built.
     """
     from .geometry.metrics import contact_volume
+    from .geometry.poses import check_pose
     from .sensor_model import SensorModel
     from .sim.scene import make_robot
 
     mode.check(gripper)
     model = SensorModel.resolve(sensor)
-    _check_pose(start_pose)
+    if start_pose is None:  # check_pose reads None as the identity; a touch needs a pose
+        raise InputError("start_pose must be a (4, 4) pose, got None")
+    check_pose(start_pose, "start_pose")
     if not isinstance(rng, np.random.Generator):
         raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     t0 = time.perf_counter()
