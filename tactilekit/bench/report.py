@@ -173,24 +173,22 @@ def headline(agg: dict[str, Any]) -> dict[str, float | None]:
         vals = [d[arm] for d in agg.get(metric, {}).values() if arm in d]
         return float(np.mean(vals)) if vals else None
 
-    base = defaults.BASELINE_MODE
-    gr_i, gr_c = mean("interactions", base), mean("chamfer_mm", base)
-    dyn_i = [mean("interactions", m) for m in defaults.DYNAMIC_MODES]
-    dyn_c = [mean("chamfer_mm", m) for m in defaults.DYNAMIC_MODES]
-    dyn_i = [v for v in dyn_i if v is not None]
-    dyn_c = [v for v in dyn_c if v is not None]
-    out: dict[str, float | None] = {
-        "fewer_interactions_pct": None,
-        "accuracy_improvement_pct": None,
-        "fewer_interactions_paper_pct": None,
-        "accuracy_improvement_paper_pct": None,
-    }
-    if gr_i and dyn_i and np.mean(dyn_i) > 0:
-        out["fewer_interactions_pct"] = gain_pct(gr_i, float(np.mean(dyn_i)), "reduction")
-        out["fewer_interactions_paper_pct"] = gain_pct(gr_i, float(np.mean(dyn_i)))
-    if gr_c and dyn_c and np.mean(dyn_c) > 0:
-        out["accuracy_improvement_pct"] = gain_pct(gr_c, float(np.mean(dyn_c)), "reduction")
-        out["accuracy_improvement_paper_pct"] = gain_pct(gr_c, float(np.mean(dyn_c)))
+    out: dict[str, float | None] = dict.fromkeys(
+        (
+            "fewer_interactions_pct",
+            "accuracy_improvement_pct",
+            "fewer_interactions_paper_pct",
+            "accuracy_improvement_paper_pct",
+        )
+    )
+    measures = (("fewer_interactions", "interactions"), ("accuracy_improvement", "chamfer_mm"))
+    for name, metric in measures:
+        gr = mean(metric, defaults.BASELINE_MODE)
+        dyn = [v for v in (mean(metric, m) for m in defaults.DYNAMIC_MODES) if v is not None]
+        x = float(np.mean(dyn)) if dyn else 0.0
+        if gr and x > 0:
+            out[f"{name}_pct"] = gain_pct(gr, x, "reduction")
+            out[f"{name}_paper_pct"] = gain_pct(gr, x)
     return out
 
 
