@@ -82,7 +82,6 @@ def run_episode(
             out.mkdir(parents=True, exist_ok=True)
             recorder = Recorder(out / "episode.mcap", {**spec.__dict__, **versions()})
             recorder.points(0.0, gt, "/ground_truth")
-        if out is not None:
             export = _EpisodeExport(out, completer, on_interaction)
             completer, on_interaction = export, export.after_interaction
         explorer = Explorer(
