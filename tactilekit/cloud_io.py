@@ -257,10 +257,11 @@ def write_cloud(
         cols += [("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4")]
     cols += [(k, "<i4" if v.dtype.kind in "biu" else "<f8") for k, v in extra.items()]
     rows = np.empty(len(pts), np.dtype(cols))
+    nrm = None if normals is None else np.asarray(normals, np.float64)
     for i, axis in enumerate("xyz"):
         rows[axis] = pts[:, i]
-        if normals is not None:
-            rows["n" + axis] = np.asarray(normals, np.float64)[:, i]
+        if nrm is not None:
+            rows["n" + axis] = nrm[:, i]
     for k, v in extra.items():
         rows[k] = v
     ply_type = {"<f4": "float", "<i4": "int", "<f8": "double"}
