@@ -37,18 +37,11 @@ def _rigid(T: np.ndarray, what: str) -> None:
     assert np.allclose(T[3], [0, 0, 0, 1]), f"{what} last row must be 0 0 0 1"
 
 
-def _pose(pos, orn) -> np.ndarray:
-    import pybullet as p
-
-    T = np.eye(4)
-    T[:3, :3] = np.reshape(p.getMatrixFromQuaternion(orn), (3, 3))
-    T[:3, 3] = pos
-    return T
-
-
 def _open_link_frames(gripper: Gripper, body: int, client: int) -> dict[str, np.ndarray]:
     """(4, 4) pose of every link in the root link's frame with every finger group open."""
     import pybullet as p
+
+    from ..transforms import pose_from_quat
 
     index = {}
     for i in range(p.getNumJoints(body, physicsClientId=client)):
@@ -59,14 +52,14 @@ def _open_link_frames(gripper: Gripper, body: int, client: int) -> dict[str, np.
             if j in index:
                 p.resetJointState(body, index[j][0], q, physicsClientId=client)
     # pybullet reports a base at its inertial frame: undo the inertial offset
-    com = _pose(*p.getBasePositionAndOrientation(body, physicsClientId=client))
-    inertial = _pose(*p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5])
+    com = pose_from_quat(*p.getBasePositionAndOrientation(body, physicsClientId=client))
+    inertial = pose_from_quat(*p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5])
     to_root = np.linalg.inv(com @ np.linalg.inv(inertial))
     root = p.getBodyInfo(body, physicsClientId=client)[0].decode()
     frames = {root: np.eye(4)}
     for i, link in index.values():
         st = p.getLinkState(body, i, computeForwardKinematics=True, physicsClientId=client)
-        frames[link] = to_root @ _pose(st[4], st[5])
+        frames[link] = to_root @ pose_from_quat(st[4], st[5])
     return frames
 
 
