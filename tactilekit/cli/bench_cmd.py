@@ -22,6 +22,7 @@ from .common import (
     Sensor,
     Workers,
     command,
+    contact_modes,
     integers,
     local_path,
     names,
@@ -38,19 +39,6 @@ def _merged(ctx: typer.Context, config: dict[str, Any], name: str, value: Any) -
     got = config[name]
     # A list in the file and a comma-separated string on the command line are the same.
     return ",".join(str(v) for v in got) if isinstance(got, list) else got
-
-
-def _check_modes(mode_names: tuple[str, ...], gripper: str) -> tuple[str, ...]:
-    """The modes' canonical names, each checked against the gripper it would run on."""
-    from ..plugins import get_registry
-
-    reg = get_registry()
-    grip = reg.get("gripper", gripper)
-    modes = tuple(reg.get("contact_mode", m).name for m in mode_names)
-    hand = grip.create()
-    for m in modes:
-        reg.create("contact_mode", m).check(hand)
-    return modes
 
 
 def benchmark(
@@ -117,7 +105,7 @@ def benchmark(
     for o in objs:
         check_object(o)
     gripper = str(pick("gripper", gripper))
-    mode_list = _check_modes(names(pick("modes", modes), said("modes")), gripper)
+    mode_list = contact_modes(names(pick("modes", modes), said("modes")), gripper)
     policy_list = names(pick("policies", policies), said("policies"))
     for p in policy_list:
         if p not in ("coverage", "spread"):

@@ -286,6 +286,19 @@ def names(value: str, option: str) -> tuple[str, ...]:
     return items
 
 
+def contact_modes(mode_names: Iterable[str], gripper: str) -> tuple[str, ...]:
+    """The modes' canonical names, each checked against the gripper it would run on."""
+    from ..plugins import get_registry
+
+    reg = get_registry()
+    grip = reg.get("gripper", gripper)
+    modes = tuple(reg.get("contact_mode", m).name for m in mode_names)
+    hand = grip.create()
+    for m in modes:
+        reg.create("contact_mode", m).check(hand)
+    return modes
+
+
 def integers(value: str, option: str, low: int, high: int) -> tuple[int, ...]:
     """A comma-separated option as integers in ``low..high``, each once; InputError else."""
     out: list[int] = []

@@ -15,6 +15,7 @@ from .common import (
     Sensor,
     Workers,
     command,
+    contact_modes,
     local_path,
     names,
     output_folder,
@@ -50,16 +51,11 @@ def generate(
 
     if train + val + test == 0:
         raise InputError("--train, --val and --test are all 0: there is nothing to generate")
-    reg = get_registry()
-    mode_names = tuple(reg.get("contact_mode", m).name for m in names(modes, "--modes"))
-    grip = reg.get("gripper", gripper)
     cats = names(categories, "--categories")
     for c in cats:
         if c not in CATEGORIES:
             raise UnknownNameError("category", c, CATEGORIES)
-    hand = grip.create()
-    for m in mode_names:
-        reg.create("contact_mode", m).check(hand)
+    mode_names = contact_modes(names(modes, "--modes"), gripper)
     from ..sensor_model import SensorModel
 
     SensorModel.resolve(sensor)
@@ -70,7 +66,7 @@ def generate(
         counts={"train": train, "val": val, "test": test},
         interactions=interactions,
         modes=mode_names,
-        gripper=grip.name,
+        gripper=get_registry().get("gripper", gripper).name,
         sensor=sensor,
     )
     ui.log(f"generating into {out} with {n_workers} worker(s); Ctrl-C keeps finished shards")
