@@ -114,7 +114,7 @@ def primitive_of(shape: Any) -> tuple[str, dict[str, Any]] | None:
     return found if ok else None
 
 
-def _mesh_arrays(shape: Any) -> tuple[np.ndarray, np.ndarray]:
+def mesh_arrays(shape: Any) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (v, 3) and faces (f, 3) of the shape's mesh, in the world frame."""
     mesh = shape.to_mesh()
     if isinstance(mesh, tuple):
@@ -210,7 +210,7 @@ def object_body(
             baseOrientation=matrix_to_quat(T[:3, :3]).tolist(),
             physicsClientId=c,
         ), kind
-    V, F = _mesh_arrays(shape)
+    V, F = mesh_arrays(shape)
     mode = mesh_collision
     if mode == "auto":
         mode = "hull" if _is_convex(V, F) else "vhacd"

@@ -34,6 +34,7 @@ from ..errors import InputError
 from ..transforms import pose_from_quat
 from ._pb import p
 from .arm import COLLISION_LINKS, MOUNT_LINK, TABLE_EXEMPT_LINKS
+from .objects import mesh_arrays
 
 if TYPE_CHECKING:
     from .world import World
@@ -372,10 +373,7 @@ class _ObjectDistance:
                 m = trimesh.load(s[4].decode(), force="mesh", process=False)
                 parts.append(np.asarray(m.vertices))
         if not parts:  # a hull built from the shape's own vertices
-            V = np.asarray(world.shape.to_mesh().vertices)
-            if np.median(np.abs(world.shape.sdf(V[:64]))) > 1e-4:
-                V = V @ world.shape.pose[:3, :3].T + world.shape.pose[:3, 3]
-            parts.append(V)
+            parts.append(mesh_arrays(world.shape)[0])
         out = 0.0
         for V in parts:
             hull = trimesh.Trimesh(V, process=False).convex_hull
