@@ -178,8 +178,7 @@ class SimRobot(Robot):
             raise InputError(f"skin_depth must be positive, got {skin_depth}")
         self.world = world
         self.gripper = world.gripper
-        model = SensorModel.resolve("ideal" if sensor_model is None else sensor_model)
-        self.sensor = TaxelSensor(world, skin_depth, saturation_depth, model, rng)
+        self.sensor = TaxelSensor(world, skin_depth, saturation_depth, sensor_model, rng)
         self.control = ForceControl(
             world,
             self.sensor,

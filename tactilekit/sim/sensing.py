@@ -30,6 +30,7 @@ taxels in contact.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -152,8 +153,9 @@ class TaxelSensor:
     world : World
     skin_depth, saturation_depth : float
         See the module docstring, m.
-    model : SensorModel, optional
-        How readings depart from ideal (the ``ideal`` preset when omitted).
+    model : SensorModel, str or mapping, optional
+        How readings depart from ideal (:meth:`SensorModel.resolve`'s spec; the ``ideal``
+        preset when omitted).
     rng : numpy.random.Generator, optional
         Source of the model's random draws (noise, dropout, pose errors); needed only by
         a model that draws, seeded from the episode so runs reproduce.
@@ -171,13 +173,13 @@ class TaxelSensor:
         world: Any,
         skin_depth: float = SKIN_DEPTH,
         saturation_depth: float = SATURATION_DEPTH,
-        model: SensorModel | None = None,
+        model: SensorModel | str | Mapping[str, Any] | None = None,
         rng: np.random.Generator | None = None,
     ):
         self.world = world
         self.skin_depth = float(skin_depth)
         self.saturation_depth = float(saturation_depth)
-        self.model = SensorModel.resolve("ideal") if model is None else SensorModel.resolve(model)
+        self.model = SensorModel.resolve("ideal" if model is None else model)
         self.rng = np.random.default_rng(0) if rng is None else rng
         layout: TaxelLayout = world.gripper.taxels()
         self.layout = layout
