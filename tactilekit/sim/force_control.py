@@ -332,25 +332,31 @@ class ForceControl:
         yield from self._reposition(self.sensor.model.reaim_shift * u)
         return backoff
 
+    def _split(self, length: float, angle: float) -> tuple[int, float]:
+        """How many steps a palm motion of ``length`` (m) and ``angle`` (rad) takes (each
+        within ``linear_step`` and ``angular_step``), and each step's duration (s)."""
+        steps = max(
+            1,
+            math.ceil(length / self.linear_step - 1e-9),
+            math.ceil(abs(angle) / self.angular_step - 1e-9),
+        )
+        dt = max(length / steps / self.linear_speed, abs(angle) / steps / self.angular_speed)
+        return steps, dt
+
     def _reposition(
         self, t: np.ndarray, axis: np.ndarray | None = None, angle: float = 0.0
     ) -> Generator[float, None, None]:
         """Move the palm by ``t`` (m) and rotate it by ``angle`` (rad) about ``axis``
         through its origin, in small steps, up to the first step that touches anything
         (or that the arm cannot make)."""
-        tl = float(np.linalg.norm(t))
-        steps = max(
-            1,
-            math.ceil(tl / self.linear_step - 1e-9),
-            math.ceil(abs(angle) / self.angular_step - 1e-9),
-        )
+        steps, dt = self._split(float(np.linalg.norm(t)), angle)
         for _ in range(steps):
             P = self.palm_pose()
             D = np.eye(4) if axis is None else rotation_about(axis, angle / steps, P[:3, 3])
             D[:3, 3] += t / steps
             if self.step_palm(D @ P) is not None:
                 return
-            yield max(tl / steps / self.linear_speed, abs(angle) / steps / self.angular_speed)
+            yield dt
             if min(self.clearance(reach=self.skin)) < self.skin:
                 return
 
@@ -470,11 +476,7 @@ class ForceControl:
         P0 = self.palm_pose()
         piv = P0[:3, 3].copy() if pivot is None else np.asarray(pivot, np.float64).reshape(3)
         tl = float(np.linalg.norm(t))
-        steps = max(
-            1,
-            math.ceil(tl / self.linear_step - 1e-9),
-            math.ceil(abs(angle) / self.angular_step - 1e-9),
-        )
+        steps, dt = self._split(tl, angle)
         u = t / tl if tl > 0 else None
         lost = 0
         for i in range(steps):
@@ -496,10 +498,7 @@ class ForceControl:
                     "table", f"move stopped at step {i} of {steps}: gripper at the table"
                 )
             lost += not in_contact
-            yield (
-                max(tl / steps / self.linear_speed, abs(angle) / steps / self.angular_speed)
-                + corrected / self.linear_speed
-            )
+            yield dt + corrected / self.linear_speed
         return Outcome("lost-contact" if lost else "ok")
 
     def _regulate(
