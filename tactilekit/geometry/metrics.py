@@ -115,10 +115,16 @@ def normalized_chamfer(pred: ArrayLike, gt: ArrayLike, by: Normalization | None 
     if by is not None:
         return chamfer_distance(pred, gt, normalize_by=by)
     g = as_cloud(gt, "gt")
-    size = float(np.linalg.norm(g.max(axis=0) - g.min(axis=0)))
+    size = _diagonal(g)
+    return chamfer_distance(pred, g) / size
+
+
+def _diagonal(gt: NDArray) -> float:
+    """The bounding-box diagonal of a checked ground-truth cloud, metres; InputError at 0."""
+    size = float(np.linalg.norm(gt.max(axis=0) - gt.min(axis=0)))
     if size <= 0:
         raise InputError("the ground truth has zero size")
-    return chamfer_distance(pred, g) / size
+    return size
 
 
 #: Fewest ground-truth points of :func:`dense_chamfer`: with fewer, the ground truth's own
@@ -156,10 +162,7 @@ def dense_chamfer(
             f" got {len(g)}"
         )
     cd = chamfer_distance(pred, g)
-    size = float(np.linalg.norm(g.max(axis=0) - g.min(axis=0)))
-    if size <= 0:
-        raise InputError("the ground truth has zero size")
-    out = {"chamfer_dense_mm": 1000.0 * cd, "chamfer_dense_norm": cd / size}
+    out = {"chamfer_dense_mm": 1000.0 * cd, "chamfer_dense_norm": cd / _diagonal(g)}
     if cloud is not None:
         try:
             out["chamfer_model_frame"] = cd / fit_normalization(cloud).scale
