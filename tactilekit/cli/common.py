@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.text import Text
 
 from ..errors import InputError, TactilekitError
+from ..fileio import output_dir, output_file
 from ..jsonable import jsonable
 
 if TYPE_CHECKING:
@@ -314,18 +315,8 @@ def integers(value: str, option: str, low: int, high: int) -> tuple[int, ...]:
     return tuple(out)
 
 
-def output_path(path: Path, what: str, inputs: Iterable[Path] = ()) -> Path:
-    """``path`` checked as a writable output before any work runs (see fileio.output_file)."""
-    from ..fileio import output_file
-
-    return output_file(path, what, inputs=inputs)
-
-
-def output_folder(path: Path, what: str = "output folder") -> Path:
-    """``path`` created as a writable folder before any work runs."""
-    from ..fileio import output_dir
-
-    return output_dir(path, what)
+#: An output file or folder checked (the folder created) before any work runs.
+output_path, output_folder = output_file, output_dir
 
 
 def positive(value: float | None, option: str) -> None:
