@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..kinematics import UR5E_JOINTS, UR5E_LOWER, UR5E_UPPER, ur5e_urdf_path
 from ..transforms import pose_from_quat
 from ._pb import p, quiet_stdout
@@ -25,6 +26,17 @@ MOUNT_LINK = 6
 def self_collision_pairs() -> list[tuple[int, int]]:
     """Non-adjacent link pairs that can collide (adjacent links always touch)."""
     return [(a, b) for a in COLLISION_LINKS for b in COLLISION_LINKS if b > a + 1]
+
+
+def configurations(q: np.ndarray) -> np.ndarray:
+    """``q`` as a (k, 6) float64 batch of arm configurations (one (6,) is a batch of one);
+    InputError for any other shape."""
+    Q = np.asarray(q, np.float64)
+    if Q.ndim == 1:
+        Q = Q[None]
+    if Q.ndim != 2 or Q.shape[1] != 6:
+        raise InputError(f"configurations must have shape (k, 6), got {np.shape(q)}")
+    return Q
 
 
 class ArmBody:
@@ -91,7 +103,12 @@ class ArmBody:
         self.set_q(q[0])
         return self.jacobian()[None], self.tool0_pose()[None]
 
+    def inside_limits(self, q: np.ndarray) -> np.ndarray:
+        """Whether joints ``q : (..., 6)`` are inside the limits (1e-9 rad slack), per row
+        (NaN joints are outside)."""
+        with np.errstate(invalid="ignore"):
+            return np.all((q >= self.lower - 1e-9) & (q <= self.upper + 1e-9), axis=-1)
+
     def within_limits(self, q: np.ndarray) -> bool:
         """Whether the joints ``q : (6,)`` are inside the limits (1e-9 rad slack)."""
-        q = np.asarray(q)
-        return bool(np.all(q >= self.lower - 1e-9) and np.all(q <= self.upper + 1e-9))
+        return bool(np.all(self.inside_limits(np.asarray(q))))

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ._pb import p
-from .arm import MOUNT_LINK, TABLE_EXEMPT_LINKS, self_collision_pairs
+from .arm import MOUNT_LINK, TABLE_EXEMPT_LINKS, configurations, self_collision_pairs
 
 if TYPE_CHECKING:
     from .spheres import SphereModel
@@ -121,13 +121,8 @@ def is_valid(
     arm = world.arm
     if arm is None:
         raise InputError("is_valid needs an arm; this world's gripper is floating")
-    Q = np.asarray(q, np.float64)
-    if Q.ndim == 1:
-        Q = Q[None]
-    if Q.ndim != 2 or Q.shape[1] != 6:
-        raise InputError(f"configurations must have shape (k, 6), got {np.shape(q)}")
-    with np.errstate(invalid="ignore"):  # NaN joints are outside: invalid
-        inside = np.all((Q >= arm.lower - 1e-9) & (Q <= arm.upper + 1e-9), axis=1)
+    Q = configurations(q)
+    inside = arm.inside_limits(Q)  # NaN joints are outside: invalid
     out = np.zeros(len(Q), bool)
     if screen is not None and inside.any():
         out[inside] = screen.check(Q[inside], hand_object, margin)

@@ -271,7 +271,7 @@ class SimRobot(Robot):
                 f"{list(w.arm.joint_names)}"
             ) from None
         Q = trajectory.positions[:, cols]
-        if len(Q) and not np.all([w.arm.within_limits(q) for q in Q]):
+        if not w.arm.inside_limits(Q).all():
             raise InputError("trajectory leaves the arm's joint limits")
         self._begin()
         times = trajectory.times

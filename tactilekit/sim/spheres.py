@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import InputError
 from ..transforms import pose_from_quat
 from ._pb import p
-from .arm import COLLISION_LINKS, MOUNT_LINK, TABLE_EXEMPT_LINKS
+from .arm import COLLISION_LINKS, MOUNT_LINK, TABLE_EXEMPT_LINKS, configurations
 from .objects import mesh_arrays
 
 if TYPE_CHECKING:
@@ -667,14 +667,8 @@ class SphereModel:
         Rows outside the joint limits or not finite are invalid (never an error).
         ``margin`` (m) counts near misses as collisions, as in pybullet's check.
         """
-        Q = np.asarray(q, np.float64)
-        if Q.ndim == 1:
-            Q = Q[None]
-        if Q.ndim != 2 or Q.shape[1] != 6:
-            raise InputError(f"configurations must have shape (k, 6), got {np.shape(q)}")
-        arm = self.world.arm
-        with np.errstate(invalid="ignore"):
-            ok = np.all((Q >= arm.lower - 1e-9) & (Q <= arm.upper + 1e-9), axis=1)
+        Q = configurations(q)
+        ok = self.world.arm.inside_limits(Q)
         idx = np.flatnonzero(ok)
         if len(idx):
             ok[idx] = self._free(Q[idx], hand_object, margin + SAFETY)
