@@ -153,9 +153,10 @@ def append_line(path: str | Path, line: str) -> None:
     data = (line.rstrip("\n") + "\n").encode("utf-8")
     fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
     try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise InputError(f"{path} is {_kind(os.fstat(fd).st_mode)}, not a results file")
-        size = os.fstat(fd).st_size
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(f"{path} is {_kind(st.st_mode)}, not a results file")
+        size = st.st_size
         try:
             if size and os.pread(fd, 1, size - 1) != b"\n":  # a crash cut the last line
                 data = b"\n" + data
