@@ -158,8 +158,10 @@ def write_mesh(path: str | Path, mesh) -> None:
         f.write(data if isinstance(data, bytes) else data.encode("utf-8"))
 
 
-def write_belief_mesh(out_dir: str | Path, belief: Belief, stem: str = "belief_mesh") -> None:
-    """``belief_mesh.ply`` and ``belief_mesh.obj`` of ``belief`` in ``out_dir``."""
+def write_belief_mesh(out_dir: str | Path, belief: Belief, stem: str = "belief_mesh") -> list[Path]:
+    """``belief_mesh.ply`` and ``belief_mesh.obj`` of ``belief`` in ``out_dir``; the paths."""
     mesh = belief_mesh(belief.points, belief_normals(belief))
-    for suffix in MESH_SUFFIXES:
-        write_mesh(Path(out_dir) / f"{stem}{suffix}", mesh)
+    paths = [Path(out_dir) / f"{stem}{suffix}" for suffix in MESH_SUFFIXES]
+    for path in paths:
+        write_mesh(path, mesh)
+    return paths

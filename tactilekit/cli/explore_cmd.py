@@ -104,17 +104,6 @@ def explore(
         "recording": str(out / "episode.mcap"),
         "summary": str(out / "summary.json"),
         "picture": str(out / "episode.png"),
-        "exports": [
-            str(out / name)
-            for name in (
-                "contacts.ply",
-                "belief.ply",
-                "beliefs.ply",
-                "belief_mesh.ply",
-                "belief_mesh.obj",
-            )
-            if (out / name).is_file()
-        ],
     }
 
     def render(console: Console) -> None:
@@ -134,7 +123,7 @@ def explore(
         )
         console.print(t)
         console.print(f"-> {data['recording']}, {data['summary']}, {data['picture']}")
-        if data["exports"]:
+        if data.get("exports"):
             names = ", ".join(Path(f).name for f in data["exports"])
             console.print(f"   and {names} (docs/outputs.md)", markup=False, highlight=False)
 

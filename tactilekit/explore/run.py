@@ -110,6 +110,8 @@ def run_episode(
         **result.summary(),
         "per_interaction": result.interactions,
     }
+    if export is not None:
+        summary["exports"] = [str(path) for path in export.written]
     if out is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2, default=jsonable))
         _picture(result, gt, placed, out / "episode.png", spec)
@@ -131,6 +133,9 @@ class _EpisodeExport:
         self.cloud: Any = None
         self.belief: Any = None
         self.beliefs: list[tuple[int, Any]] = []
+        # What this episode wrote, in order: a file an earlier run left in the same
+        # folder is not this episode's.
+        self.written: dict[Path, None] = {}
 
     def __getattr__(self, name: str) -> Any:  # the completer's name, settings, ...
         return getattr(self.completer, name)
@@ -145,10 +150,12 @@ class _EpisodeExport:
 
         if self.cloud is not None and len(self.cloud):
             write_contacts(self.out / "contacts.ply", self.cloud)
+            self.written[self.out / "contacts.ply"] = None
         if self.belief is not None:
             self.beliefs.append((int(row["interaction"]), self.belief))
             write_beliefs(self.out / "beliefs.ply", self.beliefs)
             write_belief(self.out / "belief.ply", self.belief)
+            self.written.update(dict.fromkeys((self.out / "beliefs.ply", self.out / "belief.ply")))
             self.belief = None  # a row without a new belief adds none
         if self.user_callback is not None:
             self.user_callback(row)
@@ -163,7 +170,7 @@ class _EpisodeExport:
         if not self.beliefs:
             return
         try:
-            write_belief_mesh(self.out, self.beliefs[-1][1])
+            self.written.update(dict.fromkeys(write_belief_mesh(self.out, self.beliefs[-1][1])))
         except (ExecutionError, InputError) as exc:
             print(f"warning: no belief mesh written: {exc}", file=sys.stderr)
 

@@ -1,6 +1,7 @@
 """Episode and belief export: clouds with fields, a watertight mesh, files written as it runs."""
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -84,13 +85,18 @@ def test_contacts_ply_keeps_normals_touch_index_and_time(tmp_path):
 
 def test_floating_episode_writes_every_export(tmp_path):
     rows = []
-    res, _ = run_episode(
+    (tmp_path / "stale.ply").write_text("left by an earlier run")
+    res, summary = run_episode(
         EpisodeSpec(object="ball-small", mode="grazing", completer="superquadric", seed=1),
         ExploreConfig(max_interactions=2, arm=False, n_points=512, max_plans=4),
         out=tmp_path,
         on_interaction=rows.append,
     )
     assert len(rows) == res.n_interactions  # the caller's callback still runs
+    # The summary names what this episode wrote, nothing else in the folder.
+    assert sorted(Path(f).name for f in summary["exports"]) == sorted(
+        ["contacts.ply", "beliefs.ply", "belief.ply", "belief_mesh.ply", "belief_mesh.obj"]
+    )
     contacts = _vertex_fields(tmp_path / "contacts.ply")
     assert len(contacts["x"]) == len(res.cloud)
     assert {"nx", "ny", "nz", "interaction", "time"} <= set(contacts)
