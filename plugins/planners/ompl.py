@@ -27,7 +27,7 @@ import numpy as np
 from tactilekit import hookimpl
 from tactilekit.errors import InputError
 from tactilekit.interfaces import Planner, PlanningProblem, PlanResult
-from tactilekit.planning import first_invalid, time_parametrize
+from tactilekit.planning import densify, first_invalid, time_parametrize
 
 PLANNERS = ("RRTConnect", "RRT", "RRTstar", "PRM", "PRMstar", "KPIECE1", "BKPIECE1", "LBKPIECE1")
 
@@ -77,13 +77,13 @@ def _motion_validator(si, checker: _Checker, j: int, resolution: float):
         def checkMotion(self, s1, s2, *rest) -> bool:
             a = np.fromiter((s1[i] for i in range(j)), np.float64, j)
             b = np.fromiter((s2[i] for i in range(j)), np.float64, j)
-            n = int(np.ceil(np.abs(b - a).max() / resolution))
-            if n < 1:
+            if np.array_equal(a, b):
                 return True
             # the states after s1 up to and including s2 (s1 was checked when added):
             # a spread of about eight first, the rest only when those are free, so a
             # blocked segment costs about as few checks as OMPL's own bisection
-            Q = a + (b - a) * (np.arange(1, n + 1)[:, None] / n)
+            Q = densify(np.stack([a, b]), resolution)[1:]
+            n = len(Q)
             first = np.zeros(n, bool)
             first[np.linspace(0, n - 1, min(n, 8)).astype(int)] = True
             return bool(checker(Q[first]).all() and checker(Q[~first]).all())
