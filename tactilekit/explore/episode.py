@@ -84,7 +84,9 @@ class ExploreConfig:
     arm: bool = defaults.ARM
     retreat: float = 0.05
     # A touch that measured nothing is evidence of free space where the belief put
-    # surface: candidates aiming within this distance of its target get no gain.
+    # surface: candidates aiming within this distance of its target get no gain, and,
+    # when the approach ran its whole length without touching, within this distance of
+    # the line the palm swept (the palm is wider than this, so the corridor is free).
     miss_radius: float = 0.02
     start_direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
     start_yaw: float = 0.0
@@ -289,6 +291,8 @@ class Explorer:
                 )
             self.weights = default_joint_weights(dof)  # another arm than a 6-joint one
         self.clock = 0.0
+        # (2, 3) segments of known free space: a missed target (both ends the same) or
+        # the line an approach swept without touching anything.
         self.missed: list[np.ndarray] = []
         from ..sim.clearance import approach_check, support_height
 
@@ -304,7 +308,7 @@ class Explorer:
         if cfg.policy == "spread" and belief.samples is not None and len(cand):
             cand.ig = _spread_gain(belief, cand, cfg.candidates.sigma)
         if self.missed and len(cand):
-            d = np.linalg.norm(cand.targets[:, None] - np.asarray(self.missed)[None], axis=2)
+            d = segment_distances(cand.targets, np.asarray(self.missed))
             cand.ig = np.where(d.min(axis=1) < cfg.miss_radius, 0.0, cand.ig)
         times["candidates"] = time.perf_counter() - t
         if not len(cand):
@@ -587,7 +591,7 @@ class Explorer:
             t0 = time.perf_counter()
             frame, info = self._touch(index, next_mode)
             if not len(frame) and decision is not None:
-                self.missed.append(pose[:3, 3] + cfg.candidates.standoff * pose[:3, 2])
+                self.missed.append(self._missed_segment(pose, next_mode, info))
             cloud = cloud.concat(frame)
             row: dict[str, Any] = {
                 "interaction": index,
@@ -695,6 +699,24 @@ class Explorer:
             _config_dict(cfg),
         )
 
+    def _missed_segment(
+        self, pose: np.ndarray, mode: ContactMode, info: dict[str, Any]
+    ) -> np.ndarray:
+        """(2, 3) float64: the free space an empty touch aimed from ``pose`` showed.
+
+        An approach that ran its whole ``approach_distance`` without touching (status
+        "no-contact") swept the line from where it started: the belief's surface
+        anywhere along it is wrong, and aiming a little beside the missed target would
+        miss again. Any other empty touch (only a link without taxels met the object,
+        the arm could not follow) only rules out its target.
+        """
+        target = pose[:3, 3] + self.cfg.candidates.standoff * pose[:3, 2]
+        if info.get("approach_status") != "no-contact":
+            return np.stack([target, target])
+        start = np.asarray(info.get("palm_position_m", pose[:3, 3]), np.float64)
+        d = np.asarray(info.get("approach_direction", pose[:3, 2]), np.float64)
+        return np.stack([start, start + float(mode.approach_distance) * d])
+
     def _dense_ground_truth(self) -> np.ndarray | None:
         """The simulator's object sampled with DENSE_GT_POINTS points (None without a
         ground truth or a shape to sample), from its own seed: the episode's draws stay
@@ -733,6 +755,28 @@ class Explorer:
             self.rec.flush()
         if self.on_interaction is not None:
             self.on_interaction(row)
+
+
+def segment_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distance (m) from each point to each segment.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    segments : (k, 2, 3) float64
+        Start and end of each segment; equal ends make it a point.
+
+    Returns
+    -------
+    distances : (n, k) float64
+    """
+    a, b = segments[:, 0], segments[:, 1]
+    ab = b - a
+    length2 = np.einsum("kj,kj->k", ab, ab)
+    ap = points[:, None, :] - a[None]
+    t = np.einsum("nkj,kj->nk", ap, ab) / np.maximum(length2, 1e-30)
+    t = np.clip(t, 0.0, 1.0)
+    return np.linalg.norm(ap - t[..., None] * ab[None], axis=2)
 
 
 def _config_dict(cfg: ExploreConfig) -> dict[str, Any]:

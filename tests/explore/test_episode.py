@@ -117,27 +117,31 @@ def test_spread_policy_uses_samples(policy):
     assert res.config["n_samples"] >= 2 and res.n_interactions == 2
 
 
-def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
-    from types import SimpleNamespace
-
-    from tactilekit.explore.episode import Explorer
+def _cloud(points: np.ndarray, normals: np.ndarray):
     from tactilekit.types import TactileCloud
 
-    rng = np.random.default_rng(0)
-    u = rng.normal(size=(2000, 3))
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    belief = Belief(0.03 * u, u)
-    touched = 0.03 * u[u[:, 0] > 0.5]
-    n = len(touched)
-    cloud = TactileCloud(
-        points=touched,
-        normals=u[u[:, 0] > 0.5],
+    n = len(points)
+    return TactileCloud(
+        points=points,
+        normals=normals,
         pressure=np.ones(n),
         sensor_ids=np.zeros(n, np.int32),
         taxel_ids=np.zeros(n, np.int32),
         interaction=np.zeros(n, np.int32),
         time=np.zeros(n),
     )
+
+
+def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
+    from types import SimpleNamespace
+
+    from tactilekit.explore.episode import Explorer
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(2000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    belief = Belief(0.03 * u, u)
+    cloud = _cloud(0.03 * u[u[:, 0] > 0.5], u[u[:, 0] > 0.5])
     cfg = ExploreConfig()
     floating = SimpleNamespace(arm=None)
     ex = Explorer(floating, None, None, {}, "palm-rolling", cfg, np.random.default_rng(1))
@@ -146,12 +150,64 @@ def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
         return decision.pose[:3, 3] + cfg.candidates.standoff * decision.pose[:3, 2]
 
     first, _ = ex.decide(belief, cloud)
-    ex.missed.append(target(first))
+    # only a link met the object: the target alone is ruled out
+    info = {"approach_status": "link-contact"}
+    ex.missed.append(ex._missed_segment(first.pose, SimpleNamespace(approach_distance=0.15), info))
     ex.rng = np.random.default_rng(1)  # the same candidates again
     second, cand = ex.decide(belief, cloud)
     assert np.linalg.norm(target(second) - target(first)) > cfg.miss_radius
     near = np.linalg.norm(cand.targets - target(first), axis=1) < cfg.miss_radius
     assert near.any() and (cand.ig[near] == 0).all() and (cand.ig[~near] > 0).any()
+
+
+def test_an_approach_that_touched_nothing_rules_out_the_line_it_swept():
+    from types import SimpleNamespace
+
+    from tactilekit.explore.episode import Explorer
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(4000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    belief = Belief(0.04 * u, u)
+    cloud = _cloud(0.04 * u[u[:, 2] > 0.6], u[u[:, 2] > 0.6])
+    cfg = ExploreConfig()
+    ex = Explorer(
+        SimpleNamespace(arm=None), None, None, {}, "palm-rolling", cfg, np.random.default_rng(1)
+    )
+    # an approach from 10 cm out on +x, along -x, right through the belief's centre
+    pose = np.eye(4)
+    pose[:3, :3] = [[0, 0, -1], [0, 1, 0], [1, 0, 0]]
+    pose[:3, 3] = [0.1, 0.0, 0.0]
+    info = {
+        "approach_status": "no-contact",
+        "palm_position_m": pose[:3, 3].tolist(),
+        "approach_direction": pose[:3, 2].tolist(),
+    }
+    seg = ex._missed_segment(pose, SimpleNamespace(approach_distance=0.15), info)
+    np.testing.assert_allclose(seg, [[0.1, 0, 0], [-0.05, 0, 0]], atol=1e-12)
+    ex.missed.append(seg)
+    _, cand = ex.decide(belief, cloud)
+    line = np.linalg.norm(cand.targets[:, 1:], axis=1) < cfg.miss_radius  # near the x axis
+    target = pose[:3, 3] + cfg.candidates.standoff * pose[:3, 2]
+    far_from_target = np.linalg.norm(cand.targets - target, axis=1) > cfg.miss_radius
+    # both sides of the belief lie on the swept line: the far side too (x < 0)
+    assert (line & far_from_target).any() and (cand.ig[line] == 0).all()
+    assert (cand.ig[~line] > 0).any()
+
+
+def test_segment_distances_match_a_dense_sampling_of_each_segment():
+    from tactilekit.explore.episode import segment_distances
+
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(50, 3))
+    segs = rng.normal(size=(4, 2, 3))
+    segs[3, 1] = segs[3, 0]  # a point
+    d = segment_distances(pts, segs)
+    t = np.linspace(0, 1, 20001)
+    for k, (a, b) in enumerate(segs):
+        line = a + t[:, None] * (b - a)
+        brute = np.linalg.norm(pts[:, None] - line[None], axis=2).min(axis=1)
+        np.testing.assert_allclose(d[:, k], brute, atol=1e-3)
 
 
 def test_same_seed_same_episode_with_the_arm_and_ompl():
