@@ -141,7 +141,7 @@ def _visual_mesh(visual: Any, base: Path | None) -> Any:
             path = base / path
         if not path.is_file():
             return None  # a mesh the URDF names but does not ship: the link is not drawn
-        mesh = trimesh.load(path, force="mesh", process=False)
+        mesh = _mesh_file(path)
         if g.mesh.scale is not None:
             mesh.apply_scale(np.broadcast_to(np.asarray(g.mesh.scale, float), 3))
     else:
@@ -149,6 +149,28 @@ def _visual_mesh(visual: Any, base: Path | None) -> Any:
     if visual.origin is not None:
         mesh.apply_transform(np.asarray(visual.origin, np.float64))
     return mesh
+
+
+def _mesh_file(path: Path) -> Any:
+    """The triangle mesh of a visual's file, as trimesh loads it (unprocessed).
+
+    Parsing a UR5e's seven OBJ files takes 1-2.5 s, paid by every recording with the
+    robot in it; their vertices and faces are cached, keyed by the file's bytes.
+    """
+    import trimesh
+
+    from .. import cache
+
+    def load() -> dict[str, np.ndarray]:
+        mesh = trimesh.load(path, force="mesh", process=False)
+        return {
+            "vertices": np.asarray(mesh.vertices, np.float64),
+            "faces": np.asarray(mesh.faces, np.int64),
+        }
+
+    key = cache.content_key("visual-mesh", 1, cache.file_digest(path), path.suffix.lower())
+    arrays, _ = cache.cached_arrays("visual", key, load)
+    return trimesh.Trimesh(arrays["vertices"], arrays["faces"], process=False)
 
 
 def _colour(visual: Any, materials: dict[str, Any]) -> tuple[float, float, float, float] | None:

@@ -54,6 +54,26 @@ def test_link_poses_are_the_simulators(sim_robot):
     assert len(model.meshes) == 20 and all(len(m.faces) for m in model.meshes)
 
 
+def test_link_meshes_from_the_cache_are_those_of_the_files(tmp_path, monkeypatch, sim_robot):
+    """The visual meshes are cached by the files' bytes: a warm build is the same model,
+    and a corrupt entry is rebuilt from the file (with a warning), not used."""
+    from tactilekit import cache
+
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path / "cache"))
+    cold = RobotModel.of_robot(sim_robot)
+    entries = sorted((tmp_path / "cache" / "visual").glob("*.npz"))
+    assert len(entries) >= 7  # the UR5e's seven OBJ files at least
+    warm = RobotModel.of_robot(sim_robot)
+    for a, b in zip(cold.meshes, warm.meshes, strict=True):
+        assert a.frame == b.frame
+        np.testing.assert_array_equal(a.vertices, b.vertices)
+        np.testing.assert_array_equal(a.faces, b.faces)
+    entries[0].write_bytes(b"not an npz")
+    with pytest.warns(RuntimeWarning, match="corrupt cache entry"):
+        again = RobotModel.of_robot(sim_robot)
+    assert [len(m.faces) for m in again.meshes] == [len(m.faces) for m in cold.meshes]
+
+
 def test_glb_is_the_link_mesh_in_gltf_axes(tmp_path, sim_robot):
     model = RobotModel.of_robot(sim_robot)
     rec = Recorder(tmp_path / "r.mcap")
