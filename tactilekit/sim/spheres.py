@@ -342,32 +342,82 @@ class _Chain:
             self.axis.append(rot @ np.asarray(info[13], float))
             self.column.append(joint_indices.index(j) if j in joint_indices else -1)
         self.links = list(links)
+        self._plan: tuple | None = None  # built on the first call of frames
 
     def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotations (k, L, 3, 3) and origins (k, L, 3) of :attr:`links` at ``q`` (k, j)."""
+        F = self.frames_t(q)
+        return (
+            np.ascontiguousarray(F[:, :3].transpose(3, 0, 2, 1)),
+            np.ascontiguousarray(F[:, 3].transpose(2, 0, 1)),
+        )
+
+    def frames_t(self, q: np.ndarray) -> np.ndarray:
+        """The frames of :attr:`links` at ``q`` (k, j), the configuration last.
+
+        Returns
+        -------
+        frames : (L, 4, 3, k) float64
+            ``[l, c, i]``: row ``i`` of column ``c`` of link ``l``'s rotation (``c`` < 3),
+            of its origin (``c`` = 3). Every operation runs on contiguous rows of k
+            (numpy's matmul on a stack of 3 x 3 matrices pays a BLAS call per matrix).
+        """
         k = len(q)
-        R: dict[int, np.ndarray] = {-1: np.broadcast_to(self.base[:3, :3], (k, 3, 3))}
-        t: dict[int, np.ndarray] = {-1: np.broadcast_to(self.base[:3, 3], (k, 3))}
+        if self._plan is None:
+            self._plan = self._make_plan()
+        order, slot, W, revolute = self._plan
+        F = np.empty((len(order), 4, 3, k))
+        for n, j in enumerate(order):
+            if j < 0:  # the root link: the base frame
+                F[n] = self.base[:3].T[:, :, None]
+                continue
+            par = self.parent[j]
+            # the columns of [R X | R X K | R X K^2 | R x] in one product: W^T (c, 3) times
+            # the parent's rotation columns (3, 3 k)
+            if par < 0:
+                P = np.broadcast_to((self.base[:3, :3] @ W[n]).T[:, :, None], (W[n].shape[1], 3, k))
+                t_par = self.base[:3, 3, None]
+            else:
+                Fp = F[slot[par]]
+                P = (W[n].T @ Fp[:3].reshape(3, 3 * k)).reshape(-1, 3, k)
+                t_par = Fp[3]
+            if revolute[n]:
+                # Rodrigues: R X (I + sin q K + (1 - cos q) K^2), K the axis's cross matrix
+                a = q[:, self.column[j]]
+                s, c1 = np.sin(a), 1.0 - np.cos(a)
+                F[n, :3] = P[0:3] + s * P[3:6] + c1 * P[6:9]
+            else:
+                F[n, :3] = P[0:3]
+            F[n, 3] = t_par + P[-1]
+        return F[[slot[j] for j in self.links]]
+
+    def _make_plan(self) -> tuple[list[int], dict[int, int], list[np.ndarray], list[bool]]:
+        """The frames :meth:`frames` computes (parents first) and each one's constant
+        factors: its offset X from the parent, X K and X K^2 for a revolute joint, and
+        the offset's origin, as columns of one (3, c) matrix."""
         need = set()
         for link in self.links:
             while link >= 0 and link not in need:
                 need.add(link)
                 link = self.parent[link]
-        for j in sorted(need):
-            par, X = self.parent[j], self.offset[j]
-            Rj = R[par] @ X[:3, :3]
-            tj = t[par] + R[par] @ X[:3, 3]
-            col = self.column[j]
-            if col >= 0:
+        # the root link (the Panda's is a collision link) is the base frame itself
+        order = ([-1] if -1 in self.links else []) + sorted(need)
+        slot = {j: n for n, j in enumerate(order)}
+        W, revolute = [], []
+        for j in order:
+            if j < 0:
+                W.append(np.zeros((3, 0)))
+                revolute.append(False)
+                continue
+            X = self.offset[j]
+            cols = [X[:3, :3]]
+            if self.column[j] >= 0:
                 a = self.axis[j]
                 K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-                s, c = np.sin(q[:, col])[:, None, None], np.cos(q[:, col])[:, None, None]
-                Rj = Rj @ (np.eye(3) + s * K + (1 - c) * (K @ K))
-            R[j], t[j] = Rj, tj
-        return (
-            np.stack([R[j] for j in self.links], 1),
-            np.stack([t[j] for j in self.links], 1),
-        )
+                cols += [X[:3, :3] @ K, X[:3, :3] @ (K @ K)]
+            W.append(np.hstack([*cols, X[:3, 3:4]]))
+            revolute.append(self.column[j] >= 0)
+        return order, slot, W, revolute
 
 
 # -- obstacles ---------------------------------------------------------------------------
@@ -944,6 +994,13 @@ class SphereModel:
         # matmul on mixed precisions converts on the fly, several times slower
         self._C32 = self._C.astype(np.float32)
         self._Gc32 = self._Gc.astype(np.float32)
+        # the check's layout: a coordinate first, the configuration last (contiguous)
+        self._Ct = np.ascontiguousarray(self._C32.transpose(2, 0, 1), np.float64)
+        self._Gc64 = self._Gc32.astype(np.float64)  # float32 values, for _rotate
+        self._frame_groups = [(int(fi), np.flatnonzero(self._frame == fi)) for fi in
+                              np.unique(self._frame)]  # fmt: skip
+        self._object_c32 = self.object.centre.astype(np.float32)
+        self._limits_at: dict[float, _Limits] = {}  # by margin
         self._is_hand = self._owner == HAND
         exempt = [self.links.index(j) for j in self.world.arm.table_exempt_links]
         self._on_table = ~np.isin(self._owner, exempt)
@@ -978,6 +1035,12 @@ class SphereModel:
             np.array([cen[y] for _, y in pairs], np.float32).reshape(-1, 3),
         )
         self._owner_r = np.array([rad[x] + rad[y] for x, y in pairs])
+        # each owner's bounding sphere once, in its frame (the pairs index them)
+        used = sorted({o for pair in pairs for o in pair})
+        self._own_frame = np.array([self._frame[idx[o][0]] for o in used], np.int64)
+        self._own_c = np.array([cen[o] for o in used], np.float32).reshape(-1, 3)
+        self._own_a = np.array([used.index(x) for x, _ in pairs], np.int64)
+        self._own_b = np.array([used.index(y) for _, y in pairs], np.int64)
 
     def check(self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0) -> np.ndarray:
         """(k,) bool: True where the configuration ``q`` (k, j) is surely collision-free.
@@ -1009,71 +1072,230 @@ class SphereModel:
             self._rejected = dict.fromkeys(list(self._rejected)[-REMEMBER:])
         return ok
 
-    def _spheres(self, R: np.ndarray, t: np.ndarray, kk: np.ndarray, gg: np.ndarray) -> np.ndarray:
-        """World centres (n, GROUP, 3) of group ``gg`` at configuration ``kk``."""
-        f = self._frame[gg]
-        # float32 is ample for a few millimetres of margin at a metre's reach (1e-7 m);
-        # matmul: about twice einsum's speed on these shapes
-        return np.matmul(self._C32[gg], R[kk, f].transpose(0, 2, 1)) + t[kk, f][:, None]
+    def _limits(self, margin: float) -> _Limits:
+        """The thresholds of every test at ``margin`` (cached: a planner asks at one or
+        two margins)."""
+        got = self._limits_at.get(margin)
+        if got is None:
+            if len(self._limits_at) > 8:
+                self._limits_at.clear()
+            got = self._limits_at[margin] = _Limits(self, margin)
+        return got
+
+    def _spheres(self, T: np.ndarray, kk: np.ndarray, gg: np.ndarray) -> np.ndarray:
+        """World centres (3, n, GROUP) float32 of groups ``gg`` at configurations ``kk``
+        (columns of the frames ``T``, (L, 4, 3, k): float32 values held in float64)."""
+        k = T.shape[-1]
+        # the 12 numbers of each (configuration, group)'s frame, a row per number
+        M = np.take(T, (self._frame[gg] * 12 + _TWELVE) * k + kk)  # [3 c + i] = R[i, c], t
+        t = M[9:].astype(np.float32)
+        return _rotate(M, np.take(self._Ct, gg, axis=1), t, (slice(None), None))
 
     def _free(self, Q: np.ndarray, hand_object: bool, margin: float) -> np.ndarray:
+        """(k,) bool: the configurations ``Q`` (k, j) inside the limits that are free.
+
+        The tests run from the cheapest and most often failing (the tables, the table
+        top) to the dearest (the sphere pairs), each on the configurations no earlier
+        one failed: a configuration is free when every test passes, so the order
+        changes no answer, only the work.
+        """
         k = len(Q)
         self._hand()
+        lim = self._limits(margin)
         hit = np.zeros(k, bool)
         # the pairs two joints apart and the gripper one from a link: tables, no spheres
         for tab in [*self.neighbours, *self._hand_tables]:
             hit |= tab.lower_bound(Q) < margin
-        R, t = self.chain.frames(Q)
-        R, t = R.astype(np.float32), t.astype(np.float32)
-        f = self._frame
-        Cw = np.empty((k, len(f), 3), np.float32)  # group centres in the world
-        for fi in np.unique(f):
-            g = np.flatnonzero(f == fi)
-            Cw[:, g] = np.matmul(self._Gc32[g], R[:, fi].transpose(0, 2, 1)) + t[:, fi, None]
-        GR = self._GR + margin
-        # the table, its post and the object: groups whose bounding sphere reaches them
-        parts = (
-            [] if self.table is None else list(zip(self.table.boxes, self.table.parts, strict=True))
-        )
-        tests = []  # (groups near it (k, g), distance of world points to it)
-        for (centre, half), part in parts:
-            reach = (half + GR[:, None]).astype(np.float32)
-            near = np.all(np.abs(Cw - centre.astype(np.float32)) < reach, axis=-1)
-            near &= self._on_table
-            tests.append((near, lambda x, part=part: _Body._part_distance(part, x)))
-        gap = Cw - self.object.centre.astype(np.float32)
-        near = np.einsum("kgi,kgi->kg", gap, gap) < ((self.object.radius + GR) ** 2).astype(
-            np.float32
-        )
-        if not hand_object:
-            near &= ~self._is_hand
-        tests.append((near, self.object.lower_bound))
-        for near, distance in tests:
-            kk, gg = np.nonzero(near & ~hit[:, None])
-            if len(kk):
-                X = self._spheres(R, t, kk, gg)
-                d = distance(X.reshape(-1, 3)).reshape(len(kk), -1)
-                hit[kk[np.any(d < self._Rr[gg] + margin, axis=1)]] = True
-        # the other non-adjacent pairs: bounding spheres, then every sphere pair
-        pa, pb = self._pa, self._pb
-        # whole links (and the whole gripper) first, then the groups of the pairs near
-        fa, fb = self._frame[self._oa], self._frame[self._ob]
-        ca, cb = self._owner_c
-        wa = np.einsum("koij,oj->koi", R[:, fa], ca) + t[:, fa]
-        wb = np.einsum("koij,oj->koi", R[:, fb], cb) + t[:, fb]
-        gap = wa - wb
-        near = np.einsum("koi,koi->ko", gap, gap) < (self._owner_r + margin) ** 2
-        kk, pp = np.nonzero(near[:, self._owner_pair] & ~hit[:, None])
-        gap = Cw[kk, pa[pp]] - Cw[kk, pb[pp]]
-        close = np.einsum("ni,ni->n", gap, gap) < (GR[pa[pp]] + GR[pb[pp]] - margin) ** 2
+        live = np.flatnonzero(~hit)  # the rows of Q no test has failed yet
+        if not len(live):
+            return ~hit
+        # float32 from here: ample for a few millimetres of margin at a metre's reach
+        # (1e-7 m); the frames' float32 values are held in float64 for _rotate
+        T = self.chain.frames_t(Q[live]).astype(np.float32).astype(np.float64)
+        Cw = self._group_centres(T)
+        stages = [
+            *(lambda T, Cw, b=b: self._table_hits(T, Cw, lim, b) for b in range(len(lim.table))),
+            lambda T, Cw: self._object_hits(T, Cw, lim, hand_object),
+            lambda T, Cw: self._self_hits(T, Cw, lim),
+        ]
+        for stage in stages:
+            bad = stage(T, Cw)
+            if bad.any():
+                keep = np.flatnonzero(~bad)
+                live, T, Cw = live[keep], T[..., keep], Cw[..., keep]
+                if not len(live):
+                    break
+        free = np.zeros(k, bool)
+        free[live] = True
+        return free
+
+    def _group_centres(self, T: np.ndarray) -> np.ndarray:
+        """(3, G, k) float32: the groups' bounding-sphere centres in the world."""
+        Cw = np.empty((3, len(self._frame), T.shape[-1]), np.float32)
+        for fi, g in self._frame_groups:
+            F = T[fi].reshape(12, -1)
+            Cw[:, g] = _rotate(F, self._Gc64[g].T[:, :, None], F[9:].astype(np.float32), None)
+        return Cw
+
+    def _table_hits(self, T: np.ndarray, Cw: np.ndarray, lim: _Limits, b: int) -> np.ndarray:
+        """(k,) bool: configurations whose spheres reach into part ``b`` of the table."""
+        centre, reach, part = lim.table[b]
+        near = np.abs(Cw[0] - centre[0]) < reach[:, 0, None]
+        near &= np.abs(Cw[1] - centre[1]) < reach[:, 1, None]
+        near &= np.abs(Cw[2] - centre[2]) < reach[:, 2, None]
+        near &= self._on_table[:, None]
+        gg, kk = np.nonzero(near)
+        bad = np.zeros(T.shape[-1], bool)
+        if len(kk):
+            d = _part_distance_t(part, self._spheres(T, kk, gg))
+            bad[kk[np.any(d < lim.sphere32[gg], axis=1)]] = True
+        return bad
+
+    def _object_hits(self, T: np.ndarray, Cw: np.ndarray, lim: _Limits, hand: bool) -> np.ndarray:
+        """(k,) bool: configurations whose spheres reach the object (the gripper's only
+        when ``hand``)."""
+        c = self._object_c32
+        gx, gy, gz = Cw[0] - c[0], Cw[1] - c[1], Cw[2] - c[2]
+        d2 = gx * gx
+        d2 += gy * gy
+        d2 += gz * gz
+        near = d2 < lim.object_r2[:, None]
+        if not hand:
+            near &= ~self._is_hand[:, None]
+        gg, kk = np.nonzero(near)
+        bad = np.zeros(T.shape[-1], bool)
+        if len(kk):
+            X = self._spheres(T, kk, gg)
+            d = self.object.lower_bound(X.transpose(1, 2, 0).reshape(-1, 3)).reshape(len(kk), -1)
+            bad[kk[np.any(d < lim.sphere[gg], axis=1)]] = True
+        return bad
+
+    def _self_hits(self, T: np.ndarray, Cw: np.ndarray, lim: _Limits) -> np.ndarray:
+        """(k,) bool: configurations with two of the non-adjacent pairs' spheres
+        overlapping: the owners' bounding spheres, then the groups', then every sphere
+        pair of the groups near."""
+        k = T.shape[-1]
+        F = T[self._own_frame].astype(np.float32)  # (o, 4, 3, k)
+        c = self._own_c
+        W = np.empty((3, len(c), k), np.float32)  # the owners' centres in the world
+        for i in range(3):
+            W[i] = c[:, 0, None] * F[:, 0, i]
+            W[i] += c[:, 1, None] * F[:, 1, i]
+            W[i] += c[:, 2, None] * F[:, 2, i]
+            W[i] += F[:, 3, i]
+        gap = W[:, self._own_a] - W[:, self._own_b]
+        d2 = gap[0] * gap[0]
+        d2 += gap[1] * gap[1]
+        d2 += gap[2] * gap[2]
+        near = d2 < lim.owner_r2[:, None]  # (owner pairs, k)
+        pp, kk = np.nonzero(near[self._owner_pair])
+        bad = np.zeros(k, bool)
+        if not len(kk):
+            return bad
+        G = Cw.shape[1]
+        flat = Cw.reshape(3, G * k)
+        gap = np.take(flat, self._pa[pp] * k + kk, axis=1)
+        gap -= np.take(flat, self._pb[pp] * k + kk, axis=1)
+        d2 = gap[0] * gap[0]
+        d2 += gap[1] * gap[1]
+        d2 += gap[2] * gap[2]
+        close = np.flatnonzero(d2 < lim.group_r2[pp])
         kk, pp = kk[close], pp[close]
         for lo in range(0, len(kk), 20_000):  # bounded temporaries
             ks, ps = kk[lo : lo + 20_000], pp[lo : lo + 20_000]
-            ga, gb = pa[ps], pb[ps]
-            xa, xb = self._spheres(R, t, ks, ga), self._spheres(R, t, ks, gb)
-            diff = xa[:, :, None] - xb[:, None]
-            dd = np.einsum("nabi,nabi->nab", diff, diff)
-            lim = self._Rr[ga][:, :, None] + self._Rr[gb][:, None] + margin
-            close = (dd < np.maximum(lim, 0.0) ** 2) & (lim > 0)
-            hit[ks[close.reshape(len(ks), -1).any(axis=1)]] = True
-        return ~hit
+            xa, xb = self._spheres(T, ks, self._pa[ps]), self._spheres(T, ks, self._pb[ps])
+            diff = xa[0][:, :, None] - xb[0][:, None]
+            dd = diff * diff
+            diff = xa[1][:, :, None] - xb[1][:, None]
+            dd += diff * diff
+            diff = xa[2][:, :, None] - xb[2][:, None]
+            dd += diff * diff
+            close = dd < lim.pair_r2[ps]
+            bad[ks[close.reshape(len(ks), -1).any(axis=1)]] = True
+        return bad
+
+
+#: The rows of a frame's 12 numbers in :meth:`SphereModel._spheres`' gather.
+_TWELVE = np.arange(12)[:, None]
+
+
+def _rotate(M: np.ndarray, C: np.ndarray, t: np.ndarray, ax: Any) -> np.ndarray:
+    """(3, ...) float32: ``R C + t`` rounded as numpy's float32 matmul rounds it.
+
+    ``M`` (12, ...) holds ``R[i, c]`` at ``3 c + i`` (float32 values in float64), ``C``
+    (3, ...) the points (the same), ``t`` (3, ...) float32 the origin; ``M[j][ax]``
+    broadcasts against ``C[c]``. The products this replaces went through OpenBLAS's
+    sgemm, which sums the three products with fused multiply-adds: each partial sum is
+    rounded to float32 once, after its exact product is added. A product of two float32
+    numbers is exact in float64, so so is each step here before its one rounding (a
+    float64 rounding of the step first could only matter on an exact tie): the
+    answers are the batched matmul's, bit for bit (tests/sim/test_spheres.py), and no
+    stack of 3 x 3 matrices pays a BLAS call each.
+    """
+    out = np.empty((3, *np.broadcast_shapes(M[0][ax].shape, C[0].shape)), np.float32)
+    for i in range(3):
+        x = out[i]
+        np.multiply(M[i][ax], C[0], out=x, casting="same_kind")
+        np.add(M[3 + i][ax] * C[1], x, out=x, casting="same_kind")
+        np.add(M[6 + i][ax] * C[2], x, out=x, casting="same_kind")
+        x += t[i] if ax is None else t[i][ax]
+    return out
+
+
+def _up32(x: np.ndarray) -> np.ndarray:
+    """The least float32 at or above each of ``x`` (float64): for a float32 ``a``,
+    ``a < x`` exactly when ``a < _up32(x)``, so a float64 threshold becomes float32
+    without changing one comparison (numpy compared a float32 array with a float64
+    one by converting the float32 array, on every call)."""
+    x = np.asarray(x, np.float64)
+    y = x.astype(np.float32)
+    return np.where(y < x, np.nextafter(y, np.float32(np.inf)), y).astype(np.float32)
+
+
+class _Limits:
+    """The thresholds of :meth:`SphereModel._free`'s tests at one margin, each the
+    value the tests compared against before (float32 where the compared distance is,
+    by :func:`_up32`)."""
+
+    def __init__(self, model: SphereModel, margin: float):
+        GR = model._GR + margin
+        parts = (
+            []
+            if model.table is None
+            else list(zip(model.table.boxes, model.table.parts, strict=True))
+        )
+        self.table = [
+            (centre.astype(np.float32), (half + GR[:, None]).astype(np.float32), part)
+            for (centre, half), part in parts
+        ]
+        self.sphere = model._Rr + margin  # (G, GROUP): a sphere's reach, m
+        self.sphere32 = _up32(self.sphere)  # against the table's float32 distances
+        self.object_r2 = ((model.object.radius + GR) ** 2).astype(np.float32)
+        self.owner_r2 = _up32((model._owner_r + margin) ** 2)
+        pa, pb = model._pa, model._pb
+        self.group_r2 = _up32((GR[pa] + GR[pb] - margin) ** 2)
+        r = model._Rr[pa][:, :, None] + model._Rr[pb][:, None] + margin
+        # a padding sphere (radius -1) never touches: -1 is below every squared distance
+        self.pair_r2 = np.where(r > 0, _up32(np.maximum(r, 0.0) ** 2), np.float32(-1.0))
+
+
+def _part_distance_t(part: tuple, x: np.ndarray) -> np.ndarray:
+    """:meth:`_Body._part_distance` of points ``x`` (3, ...) float32, coordinate first."""
+    inv, kind, prm = part
+    # the float32 rotation's values in float64, indexed as _rotate's M
+    M = inv[:3, :3].astype(np.float32).astype(np.float64).T.reshape(9)
+    local = list(_rotate(M, x.astype(np.float64), inv[:3, 3].astype(np.float32), None))
+    if kind == "box":
+        h = prm.astype(np.float32)
+        d = [np.abs(local[i]) - h[i] for i in range(3)]
+    else:
+        radius, half = prm
+        d = [np.hypot(local[0], local[1]) - radius, np.abs(local[2]) - half]
+    out = np.maximum(d[0], 0.0)
+    out *= out
+    inside = d[0]
+    for e in d[1:]:
+        m = np.maximum(e, 0.0)
+        out += m * m
+        inside = np.maximum(inside, e)
+    return np.sqrt(out) + np.minimum(inside, 0.0)
