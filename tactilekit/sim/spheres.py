@@ -553,38 +553,67 @@ class _ObjectDistance:
         """(n,) float64: at most the distance from world points ``x`` (n, 3) to the object."""
         if self.grid is None:
             d = self._sdf(x)
-        else:
-            g = self.grid
-            local = x @ self._inv[:3, :3].T + self._inv[:3, 3]
-            gi = (local - g.origin) / g.spacing
-            shape = np.array(g.shape)
-            inside = np.all((gi >= 0) & (gi <= shape - 1), axis=1)
-            d = np.empty(len(x))
-            if (~inside).any():
-                lo, hi = self._box
-                y = local[~inside]
-                gap = np.linalg.norm(np.maximum(np.maximum(lo - y, y - hi), 0.0), axis=1)
-                d[~inside] = gap + self._rim
-            if inside.any():
-                d[inside] = _trilinear(g.grid_values, g.shape, gi[inside]) - self.lipschitz
-        return d - self.outset if outset else d
+            return d - self.outset if outset else d
+        d = self.lower_bound_t(np.asarray(x).T)
+        return d if outset else d + self.outset
+
+    def lower_bound_t(self, x: np.ndarray) -> np.ndarray:
+        """(n,) float64: :meth:`lower_bound` of points ``x`` (3, n), the coordinate first
+        (the same values: every step as before, on contiguous rows)."""
+        if self.grid is None:
+            return self.lower_bound(np.ascontiguousarray(x.T))
+        g = self.grid
+        # one product as before (numpy's float64 matmul sums as it did on (n, 3))
+        local = self._inv[:3, :3] @ x.astype(np.float64)
+        local += self._inv[:3, 3, None]
+        gi = local - g.origin[:, None]
+        gi /= g.spacing
+        top = np.array(g.shape) - 1
+        inside = gi[0] >= 0
+        for c in range(3):
+            if c:
+                inside &= gi[c] >= 0
+            inside &= gi[c] <= top[c]
+        # outside the grid (computed for every point: cheaper than picking them out)
+        lo, hi = self._box
+        e = np.maximum(lo[:, None] - local, local - hi[:, None])
+        np.maximum(e, 0.0, out=e)
+        d = e[0] * e[0]
+        d += e[1] * e[1]
+        d += e[2] * e[2]
+        np.sqrt(d, out=d)
+        d += self._rim
+        idx = np.flatnonzero(inside)
+        if len(idx):
+            tri = _trilinear(g.grid_values, g.shape, np.take(gi, idx, axis=1))
+            tri -= self.lipschitz
+            d[idx] = tri
+        d -= self.outset
+        return d
 
 
 def _trilinear(values: np.ndarray, shape: tuple[int, int, int], g: np.ndarray) -> np.ndarray:
-    """Trilinear interpolation of a C-ordered grid (flat ``values``) at grid coordinates."""
-    shp = np.array(shape)
-    i0 = np.minimum(g.astype(np.int64), shp - 2)
-    f = g - i0
-    sx, sy, sz = shape[1] * shape[2], shape[2], 1
-    base = i0[:, 0] * sx + i0[:, 1] * sy + i0[:, 2] * sz
-    out = np.zeros(len(g))
+    """Trilinear interpolation of a C-ordered grid (flat ``values``) at grid coordinates
+    ``g`` (3, n)."""
+    i0 = [np.minimum(g[c].astype(np.int64), shape[c] - 2) for c in range(3)]
+    f = [g[c] - i0[c] for c in range(3)]
+    sx, sy = shape[1] * shape[2], shape[2]
+    base = i0[0] * sx
+    base += i0[1] * sy
+    base += i0[2]
+    w = [(1 - f[c], f[c]) for c in range(3)]
+    out = None
     for dx in (0, 1):
-        wx = f[:, 0] if dx else 1 - f[:, 0]
         for dy in (0, 1):
-            wy = f[:, 1] if dy else 1 - f[:, 1]
+            wxy = w[0][dx] * w[1][dy]
             for dz in (0, 1):
-                wz = f[:, 2] if dz else 1 - f[:, 2]
-                out += wx * wy * wz * values[base + dx * sx + dy * sy + dz * sz]
+                # (wx wy) wz v, summed in this order, as before
+                term = wxy * w[2][dz]
+                term *= np.take(values, base + (dx * sx + dy * sy + dz))
+                if out is None:
+                    out = term
+                else:
+                    out += term
     return out
 
 
@@ -629,11 +658,18 @@ class _Clearance:
 
     def lower_bound(self, Q: np.ndarray) -> np.ndarray:
         """(k,) float64: at most the clearance at configurations ``Q`` (k, 6), m."""
-        x = (_wrap(Q[:, list(self.columns)]) + np.pi) / self.step
+        return self.lower_bound_wrapped(_wrap(Q) + np.pi)
+
+    def lower_bound_wrapped(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`lower_bound` of ``_wrap(Q) + pi`` (k, 6) (wrapped once for every table)."""
+        x = x[:, list(self.columns)] / self.step
         n = np.rint(x)
         off = np.abs(x - n) * self.step
         idx = tuple((n.astype(np.int64) % self.values.shape[0]).T)
-        return self.values[idx] - off @ self.rho
+        return self._bound(self.values[idx], off)
+
+    def _bound(self, values: np.ndarray, off: np.ndarray) -> np.ndarray:
+        return values - off @ self.rho
 
 
 class _SphereClearance(_Clearance):
@@ -649,12 +685,8 @@ class _SphereClearance(_Clearance):
     ``values`` (steps, steps, s) and ``rho`` (s, 2): per sphere of the moving link.
     """
 
-    def lower_bound(self, Q: np.ndarray) -> np.ndarray:
-        x = (_wrap(Q[:, list(self.columns)]) + np.pi) / self.step
-        n = np.rint(x)
-        off = np.abs(x - n) * self.step
-        idx = tuple((n.astype(np.int64) % self.values.shape[0]).T)
-        return np.min(self.values[idx] - off @ self.rho.T, axis=1)
+    def _bound(self, values: np.ndarray, off: np.ndarray) -> np.ndarray:
+        return np.min(values - off @ self.rho.T, axis=1)
 
 
 def _sweep(
@@ -1102,13 +1134,15 @@ class SphereModel:
         k = len(Q)
         self._hand()
         lim = self._limits(margin)
-        hit = np.zeros(k, bool)
         # the pairs two joints apart and the gripper one from a link: tables, no spheres
+        live = np.arange(k)  # the rows of Q no test has failed yet
+        x = _wrap(Q) + np.pi
         for tab in [*self.neighbours, *self._hand_tables]:
-            hit |= tab.lower_bound(Q) < margin
-        live = np.flatnonzero(~hit)  # the rows of Q no test has failed yet
-        if not len(live):
-            return ~hit
+            keep = np.flatnonzero(tab.lower_bound_wrapped(x) >= margin)
+            if len(keep) < len(live):
+                live, x = live[keep], x[keep]
+                if not len(live):
+                    return np.zeros(k, bool)
         # float32 from here: ample for a few millimetres of margin at a metre's reach
         # (1e-7 m); the frames' float32 values are held in float64 for _rotate
         T = self.chain.frames_t(Q[live]).astype(np.float32).astype(np.float64)
@@ -1166,7 +1200,7 @@ class SphereModel:
         bad = np.zeros(T.shape[-1], bool)
         if len(kk):
             X = self._spheres(T, kk, gg)
-            d = self.object.lower_bound(X.transpose(1, 2, 0).reshape(-1, 3)).reshape(len(kk), -1)
+            d = self.object.lower_bound_t(X.reshape(3, -1)).reshape(len(kk), -1)
             bad[kk[np.any(d < lim.sphere[gg], axis=1)]] = True
         return bad
 
@@ -1188,19 +1222,27 @@ class SphereModel:
         d2 += gap[1] * gap[1]
         d2 += gap[2] * gap[2]
         near = d2 < lim.owner_r2[:, None]  # (owner pairs, k)
-        pp, kk = np.nonzero(near[self._owner_pair])
         bad = np.zeros(k, bool)
-        if not len(kk):
+        # the groups' pairs of the owners' pairs near somewhere, for every configuration:
+        # dense rows of k (a gather per pair and configuration cost more)
+        rows = np.flatnonzero(near.any(axis=1)[self._owner_pair])
+        if not len(rows):
             return bad
-        G = Cw.shape[1]
-        flat = Cw.reshape(3, G * k)
-        gap = np.take(flat, self._pa[pp] * k + kk, axis=1)
-        gap -= np.take(flat, self._pb[pp] * k + kk, axis=1)
-        d2 = gap[0] * gap[0]
-        d2 += gap[1] * gap[1]
-        d2 += gap[2] * gap[2]
-        close = np.flatnonzero(d2 < lim.group_r2[pp])
-        kk, pp = kk[close], pp[close]
+        pp, kk = [], []
+        for lo in range(0, k, 2048):  # bounded temporaries
+            hi = min(k, lo + 2048)
+            C = Cw[:, :, lo:hi]
+            gap = np.take(C, self._pa[rows], axis=1)
+            gap -= np.take(C, self._pb[rows], axis=1)
+            d2 = gap[0] * gap[0]
+            d2 += gap[1] * gap[1]
+            d2 += gap[2] * gap[2]
+            close = d2 < lim.group_r2[rows, None]
+            close &= near[self._owner_pair[rows], lo:hi]
+            p, q = np.nonzero(close)
+            pp.append(rows[p])
+            kk.append(q + lo)
+        pp, kk = np.concatenate(pp), np.concatenate(kk)
         for lo in range(0, len(kk), 20_000):  # bounded temporaries
             ks, ps = kk[lo : lo + 20_000], pp[lo : lo + 20_000]
             xa, xb = self._spheres(T, ks, self._pa[ps]), self._spheres(T, ks, self._pb[ps])
@@ -1283,8 +1325,12 @@ def _part_distance_t(part: tuple, x: np.ndarray) -> np.ndarray:
     """:meth:`_Body._part_distance` of points ``x`` (3, ...) float32, coordinate first."""
     inv, kind, prm = part
     # the float32 rotation's values in float64, indexed as _rotate's M
-    M = inv[:3, :3].astype(np.float32).astype(np.float64).T.reshape(9)
-    local = list(_rotate(M, x.astype(np.float64), inv[:3, 3].astype(np.float32), None))
+    R, t = inv[:3, :3].astype(np.float32), inv[:3, 3].astype(np.float32)
+    if np.array_equal(R, np.eye(3)):  # an upright part (the table's): x 1 + 0 + 0 is x
+        local = [x[i] + t[i] for i in range(3)]
+    else:
+        M = R.astype(np.float64).T.reshape(9)
+        local = list(_rotate(M, x.astype(np.float64), t, None))
     if kind == "box":
         h = prm.astype(np.float32)
         d = [np.abs(local[i]) - h[i] for i in range(3)]
