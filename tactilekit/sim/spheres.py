@@ -489,6 +489,11 @@ class _ObjectDistance:
         self.grid = None
         self.outset = 0.0
         self._sdf = shape.sdf
+        from ..geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
+
+        # the signed distance is the exact distance (analytic, or a closest point solved
+        # to 1e-12): never below the distance to the bounding sphere
+        self.exact = type(shape) in (Box, Cylinder, Ellipsoid, Sphere)
         if kind in ("sphere", "box", "cylinder"):  # pybullet's primitive is the shape
             return
         if hasattr(shape, "prepare"):  # a MeshShape: read its SDF grid directly
@@ -717,6 +722,10 @@ HAND = -2  # group id of the gripper (its spheres ride on tool0)
 GROUP = 6
 #: Rejected configurations :meth:`SphereModel.check` remembers (see there).
 REMEMBER = 4096
+#: How much farther than its reach a sphere must be from an exact-distance object's
+#: bounding sphere to go unasked, m: far above float32's rounding of the distances
+#: (1e-7 m), so skipping it changes no answer.
+FAR_SLACK = 5e-4
 
 
 class SphereModel:
@@ -1073,6 +1082,14 @@ class SphereModel:
         self._own_c = np.array([cen[o] for o in used], np.float32).reshape(-1, 3)
         self._own_a = np.array([used.index(x) for x, _ in pairs], np.int64)
         self._own_b = np.array([used.index(y) for _, y in pairs], np.int64)
+        # per owners' pair: its groups on each side and their pairs' indices (every
+        # group of one owner with every group of the other is a pair)
+        at = {(int(x), int(y)): n for n, (x, y) in enumerate(zip(self._pa, self._pb, strict=True))}
+        self._owner_blocks = []
+        for x, y in pairs:
+            ga, gb = idx[x], idx[y]
+            P = np.array([[at[int(i), int(j)] for j in gb] for i in ga], np.int64)
+            self._owner_blocks.append((ga, gb, P))
 
     def check(self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0) -> np.ndarray:
         """(k,) bool: True where the configuration ``q`` (k, j) is surely collision-free.
@@ -1198,10 +1215,25 @@ class SphereModel:
             near &= ~self._is_hand[:, None]
         gg, kk = np.nonzero(near)
         bad = np.zeros(T.shape[-1], bool)
-        if len(kk):
-            X = self._spheres(T, kk, gg)
+        if not len(kk):
+            return bad
+        X = self._spheres(T, kk, gg)
+        if not self.object.exact:
             d = self.object.lower_bound_t(X.reshape(3, -1)).reshape(len(kk), -1)
             bad[kk[np.any(d < lim.sphere[gg], axis=1)]] = True
+            return bad
+        # an exact distance is at least the distance to the bounding sphere: a sphere
+        # farther from it than its reach plus FAR_SLACK cannot touch (what the group
+        # test does for a group, sphere by sphere), and is not asked
+        gx, gy, gz = X[0] - c[0], X[1] - c[1], X[2] - c[2]
+        d2 = gx * gx
+        d2 += gy * gy
+        d2 += gz * gz
+        ask = np.flatnonzero(d2 < lim.object_far2[gg])
+        if len(ask):
+            d = self.object.lower_bound_t(np.take(X.reshape(3, -1), ask, axis=1))
+            touch = ask[d < np.take(lim.sphere[gg], ask)]
+            bad[kk[touch // GROUP]] = True
         return bad
 
     def _self_hits(self, T: np.ndarray, Cw: np.ndarray, lim: _Limits) -> np.ndarray:
@@ -1223,25 +1255,25 @@ class SphereModel:
         d2 += gap[2] * gap[2]
         near = d2 < lim.owner_r2[:, None]  # (owner pairs, k)
         bad = np.zeros(k, bool)
-        # the groups' pairs of the owners' pairs near somewhere, for every configuration:
-        # dense rows of k (a gather per pair and configuration cost more)
-        rows = np.flatnonzero(near.any(axis=1)[self._owner_pair])
-        if not len(rows):
-            return bad
+        # each owners' pair near: its groups' pairs at the configurations where it is,
+        # one dense block (groups of one x groups of the other x configurations)
         pp, kk = [], []
-        for lo in range(0, k, 2048):  # bounded temporaries
-            hi = min(k, lo + 2048)
-            C = Cw[:, :, lo:hi]
-            gap = np.take(C, self._pa[rows], axis=1)
-            gap -= np.take(C, self._pb[rows], axis=1)
-            d2 = gap[0] * gap[0]
-            d2 += gap[1] * gap[1]
-            d2 += gap[2] * gap[2]
-            close = d2 < lim.group_r2[rows, None]
-            close &= near[self._owner_pair[rows], lo:hi]
-            p, q = np.nonzero(close)
-            pp.append(rows[p])
-            kk.append(q + lo)
+        for o, (ga, gb, P) in enumerate(self._owner_blocks):
+            kp = np.flatnonzero(near[o])
+            if not len(kp):
+                continue
+            A, B = Cw[:, ga[:, None], kp], Cw[:, gb[:, None], kp]
+            g = A[0][:, None] - B[0][None]
+            d2 = g * g
+            g = A[1][:, None] - B[1][None]
+            d2 += g * g
+            g = A[2][:, None] - B[2][None]
+            d2 += g * g
+            a, b, n = np.nonzero(d2 < lim.block_r2[o])
+            pp.append(P[a, b])
+            kk.append(kp[n])
+        if not pp:
+            return bad
         pp, kk = np.concatenate(pp), np.concatenate(kk)
         for lo in range(0, len(kk), 20_000):  # bounded temporaries
             ks, ps = kk[lo : lo + 20_000], pp[lo : lo + 20_000]
@@ -1313,9 +1345,12 @@ class _Limits:
         self.sphere = model._Rr + margin  # (G, GROUP): a sphere's reach, m
         self.sphere32 = _up32(self.sphere)  # against the table's float32 distances
         self.object_r2 = ((model.object.radius + GR) ** 2).astype(np.float32)
+        far = model.object.radius + self.sphere + FAR_SLACK
+        self.object_far2 = np.where(far > 0, far * far, 0.0).astype(np.float32)
         self.owner_r2 = _up32((model._owner_r + margin) ** 2)
         pa, pb = model._pa, model._pb
         self.group_r2 = _up32((GR[pa] + GR[pb] - margin) ** 2)
+        self.block_r2 = [self.group_r2[P][:, :, None] for _, _, P in model._owner_blocks]
         r = model._Rr[pa][:, :, None] + model._Rr[pb][:, None] + margin
         # a padding sphere (radius -1) never touches: -1 is below every squared distance
         self.pair_r2 = np.where(r > 0, _up32(np.maximum(r, 0.0) ** 2), np.float32(-1.0))
