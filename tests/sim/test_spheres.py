@@ -150,3 +150,116 @@ def test_the_cached_outset_is_the_measured_one(robot):
     files = [s[4].decode() for s in shapes if s[4] and Path(s[4].decode()).is_file()]
     measured = obj._measure_outset(files, mesh_arrays(world.shape)[0])
     assert obj.outset == pytest.approx(measured, abs=1e-12) and measured > 0
+
+
+def _reference_lower_bound(obj, x):
+    # _ObjectDistance.lower_bound as written before the check's optimisation
+    if obj.grid is None:
+        return obj._sdf(x) - obj.outset
+    g = obj.grid
+    local = x @ obj._inv[:3, :3].T + obj._inv[:3, 3]
+    gi = (local - g.origin) / g.spacing
+    shape = np.array(g.shape)
+    inside = np.all((gi >= 0) & (gi <= shape - 1), axis=1)
+    d = np.empty(len(x))
+    lo, hi = obj._box
+    y = local[~inside]
+    d[~inside] = np.linalg.norm(np.maximum(np.maximum(lo - y, y - hi), 0.0), axis=1) + obj._rim
+    gin = gi[inside]
+    i0 = np.minimum(gin.astype(np.int64), shape - 2)
+    f = gin - i0
+    sx, sy = g.shape[1] * g.shape[2], g.shape[2]
+    base = i0[:, 0] * sx + i0[:, 1] * sy + i0[:, 2]
+    out = np.zeros(len(gin))
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                w = (f[:, 0] if dx else 1 - f[:, 0]) * (f[:, 1] if dy else 1 - f[:, 1])
+                w = w * (f[:, 2] if dz else 1 - f[:, 2])
+                out += w * g.grid_values[base + dx * sx + dy * sy + dz]
+    d[inside] = out - obj.lipschitz
+    return d - obj.outset
+
+
+def _reference_free(model, Q, hand_object, margin):
+    # SphereModel._free as written before its optimisation (issue 14): every test on
+    # every configuration, the spheres carried by numpy's float32 matmul
+    from tactilekit.sim.spheres import _Body
+
+    k, f = len(Q), model._frame
+    model._hand()
+    hit = np.zeros(k, bool)
+    for tab in [*model.neighbours, *model._hand_tables]:
+        hit |= tab.lower_bound(Q) < margin
+    R, t = model.chain.frames(Q)
+    R, t = R.astype(np.float32), t.astype(np.float32)
+
+    def spheres(kk, gg):
+        return np.matmul(model._C32[gg], R[kk, f[gg]].transpose(0, 2, 1)) + t[kk, f[gg]][:, None]
+
+    Cw = np.empty((k, len(f), 3), np.float32)
+    for fi in np.unique(f):
+        g = np.flatnonzero(f == fi)
+        Cw[:, g] = np.matmul(model._Gc32[g], R[:, fi].transpose(0, 2, 1)) + t[:, fi, None]
+    GR = model._GR + margin
+    tests = []
+    for (centre, half), part in zip(model.table.boxes, model.table.parts, strict=True):
+        reach = (half + GR[:, None]).astype(np.float32)
+        near = np.all(np.abs(Cw - centre.astype(np.float32)) < reach, axis=-1)
+        tests.append((near & model._on_table, lambda x, part=part: _Body._part_distance(part, x)))
+    gap = Cw - model.object.centre.astype(np.float32)
+    r2 = ((model.object.radius + GR) ** 2).astype(np.float32)
+    near = np.einsum("kgi,kgi->kg", gap, gap) < r2
+    if not hand_object:
+        near &= ~model._is_hand
+    tests.append((near, lambda x: _reference_lower_bound(model.object, x)))
+    for near, distance in tests:
+        kk, gg = np.nonzero(near)
+        d = distance(spheres(kk, gg).reshape(-1, 3)).reshape(len(kk), -1)
+        hit[kk[np.any(d < model._Rr[gg] + margin, axis=1)]] = True
+    fa, fb = f[model._oa], f[model._ob]
+    ca, cb = model._owner_c
+    gap = np.einsum("koij,oj->koi", R[:, fa], ca) + t[:, fa]
+    gap -= np.einsum("koij,oj->koi", R[:, fb], cb) + t[:, fb]
+    near = np.einsum("koi,koi->ko", gap, gap) < (model._owner_r + margin) ** 2
+    kk, pp = np.nonzero(near[:, model._owner_pair])
+    pa, pb = model._pa[pp], model._pb[pp]
+    gap = Cw[kk, pa] - Cw[kk, pb]
+    close = np.einsum("ni,ni->n", gap, gap) < (GR[pa] + GR[pb] - margin) ** 2
+    kk, pa, pb = kk[close], pa[close], pb[close]
+    diff = spheres(kk, pa)[:, :, None] - spheres(kk, pb)[:, None]
+    dd = np.einsum("nabi,nabi->nab", diff, diff)
+    lim = model._Rr[pa][:, :, None] + model._Rr[pb][:, None] + margin
+    close = (dd < np.maximum(lim, 0.0) ** 2) & (lim > 0)
+    hit[kk[close.reshape(len(kk), -1).any(axis=1)]] = True
+    return ~hit
+
+
+def test_the_check_answers_as_the_plain_evaluation(robot):
+    # the check orders its tests, skips what is decided and reproduces the float32
+    # products without them: it must answer exactly as every test on every
+    # configuration does, near the object and anywhere in the limits, for every flag
+    from tactilekit.sim.spheres import SAFETY
+
+    model, arm = robot.arm.spheres, robot.world.arm
+    rng = np.random.default_rng(6)
+    Q = np.vstack(
+        [
+            near_object_configurations(robot, 2000, rng),
+            rng.uniform(arm.lower, arm.upper, (1000, arm.dof)),
+        ]
+    )
+    for hand_object, margin in ((True, 0.0), (False, 0.0), (True, 0.003)):
+        got = model.check(Q, hand_object, margin)
+        want = _reference_free(model, Q, hand_object, margin + SAFETY)
+        np.testing.assert_array_equal(got, want)
+        assert got.any() and not got.all()
+    # the spheres where the plain evaluation puts them (bit for bit where numpy's matmul
+    # fuses its multiply-adds, as OpenBLAS does on x86-64 with FMA)
+    T = model.chain.frames_t(Q[:50]).astype(np.float32).astype(np.float64)
+    kk, gg = np.repeat(np.arange(50), len(model._frame)), np.tile(np.arange(len(model._frame)), 50)
+    R, t = model.chain.frames(Q[:50])
+    R, t = R.astype(np.float32), t.astype(np.float32)
+    plain = np.matmul(model._C32[gg], R[kk, model._frame[gg]].transpose(0, 2, 1))
+    plain += t[kk, model._frame[gg]][:, None]
+    np.testing.assert_allclose(model._spheres(T, kk, gg).transpose(1, 2, 0), plain, atol=1e-6)
