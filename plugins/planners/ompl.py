@@ -8,10 +8,11 @@ Motions (the planner's edges and the shortcuts of the simplification) are checke
 motion validator that densifies the segment at ``problem.resolution`` and checks its
 states in one batched call (a spread of eight first, then the rest). Where the problem
 has ``is_valid_fast`` (a conservative model, e.g. the simulator's spheres), it screens
-every batch and only the states it rejects are asked to the exact ``is_valid``, up to
-the first really invalid one: the search gets the exact answers at the fast model's
-cost wherever it sees free space. The returned path is always checked with
-``is_valid``.
+every batch and only the states it rejects are asked to the exact ``is_valid``, the
+likeliest colliding first, up to the first really invalid one: the search gets the
+exact answers at the fast model's cost wherever it sees free space. A segment asked
+again (the simplification retries the same few vertex pairs) is answered from memory.
+The returned path is always checked with ``is_valid``.
 
 With ``PlanningProblem.max_checks`` the search ends after that many checked states
 (batched or not, each counts; looked at once per planner iteration) instead of at a
@@ -20,6 +21,7 @@ deadline, so a seeded query gives the same path on any machine under any load.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -43,16 +45,20 @@ class _Checker:
     """Validity of a query's states, counting them (batched or not, each state counts).
 
     With ``problem.is_valid_fast`` (conservative: what it accepts is valid) it screens
-    the batch; the states it rejects are asked to the exact ``is_valid``, in order, in
-    chunks of 2, 4, 8, ... up to the chunk holding the first that really is invalid.
-    Callers only ask whether a state, or all of a segment's states, are valid, and that
-    answer is the exact one, at the fast model's cost wherever it sees free space.
+    the batch; the states it rejects are asked to the exact ``is_valid`` in chunks of 1,
+    4, 16, ... up to the chunk holding the first that really is invalid, in the order of
+    :func:`_probe_order` (the middle of each run of rejected states first: where the
+    fast model sees a collision over a stretch, the real one is deepest inside it, its
+    ends being the model's margin). Callers only ask whether a state, or all of a
+    segment's states, are valid, and that answer is the exact one, whatever the order,
+    at the fast model's cost wherever it sees free space.
 
     The exact answers are remembered by the state's bytes: a state asked again (the
     final check of the path, whose dense states are those its segments were checked
     with) costs no second exact check. Chunks save the exact check's per-call cost
     (pybullet puts the arm back after each call) at the price of a few states checked
-    past the first invalid one; the answers, and so the path, are the same.
+    past the first invalid one; the answers, and so the path, are the same. Segment
+    answers are remembered too (:func:`_segment_free`), with the states they counted.
     """
 
     def __init__(self, problem: PlanningProblem):
@@ -61,17 +67,20 @@ class _Checker:
         self.checks = 0
         self.exact_calls = 0
         self.known: dict[bytes, bool] = {}
+        #: (start, end, resolution) of a segment -> (free, states it counted)
+        self.segments: dict[tuple[bytes, bytes, float], tuple[bool, int]] = {}
 
     def exact(self, Q: np.ndarray) -> np.ndarray:
         """(k,) bool: ``problem.is_valid`` of ``Q`` (k, j), remembered per state."""
+        known = self.known
         keys = [q.tobytes() for q in Q]
-        todo = [i for i, key in enumerate(keys) if key not in self.known]
+        todo = [i for i, key in enumerate(keys) if key not in known]
         if todo:
             self.exact_calls += 1
             ans = np.asarray(self.problem.is_valid(Q[todo]), bool)
-            for i, a in zip(todo, ans, strict=True):
-                self.known[keys[i]] = bool(a)
-        return np.array([self.known[key] for key in keys], bool)
+            for i, a in zip(todo, ans.tolist(), strict=True):
+                known[keys[i]] = a
+        return np.array([known[key] for key in keys], bool)
 
     def __call__(self, Q: np.ndarray) -> np.ndarray:
         if not len(Q):
@@ -81,7 +90,9 @@ class _Checker:
             return self.exact(Q)
         ok = np.asarray(self.fast(Q), bool).copy()
         rejected = np.flatnonzero(~ok)
-        pos, size = 0, 2
+        if len(rejected) > 1:
+            rejected = rejected[_probe_order(rejected)]
+        pos, size = 0, 1
         while pos < len(rejected):
             chunk = rejected[pos : pos + size]
             ans = self.exact(Q[chunk])
@@ -89,7 +100,7 @@ class _Checker:
             if not ans.all():
                 break
             pos += size
-            size *= 2
+            size *= 4
         return ok
 
     def first_invalid(self, path: np.ndarray) -> int | None:
@@ -124,13 +135,57 @@ def _segment_free(checker: _Checker, a: np.ndarray, b: np.ndarray, resolution: f
 
     The states after ``a`` up to and including ``b`` (``a`` was checked when added), at
     ``resolution``: a spread of about eight first, the rest only when those are free,
-    so a blocked segment costs about as few checks as OMPL's own bisection.
+    so a blocked segment costs about as few checks as OMPL's own bisection. A segment
+    asked before is answered from memory and counts the states it counted then, so the
+    budget, and so the path, are those of checking it again.
     """
+    key = (a.tobytes(), b.tobytes(), resolution)
+    hit = checker.segments.get(key)
+    if hit is not None:
+        checker.checks += hit[1]
+        return hit[0]
+    before = checker.checks
     Q = densify(np.stack([a, b]), resolution)[1:]
     n = len(Q)
     first = np.zeros(n, bool)
     first[np.linspace(0, n - 1, min(n, 8)).astype(int)] = True
-    return bool(checker(Q[first]).all() and checker(Q[~first]).all())
+    free = bool(checker(Q[first]).all() and checker(Q[~first]).all())
+    checker.segments[key] = (free, checker.checks - before)
+    return free
+
+
+@functools.lru_cache(maxsize=256)
+def _bisection_levels(n: int) -> np.ndarray:
+    """(n,) int: the depth at which a breadth-first bisection of ``range(n)`` reaches
+    each position (the middle 0, the middles of the halves 1, ...)."""
+    level = np.zeros(n, np.int64)
+    spans, depth = [(0, n)], 0
+    while spans:
+        nxt = []
+        for lo, hi in spans:
+            if lo < hi:
+                mid = (lo + hi - 1) // 2
+                level[mid] = depth
+                nxt += [(lo, mid), (mid + 1, hi)]
+        spans, depth = nxt, depth + 1
+    level.flags.writeable = False  # shared by the cache
+    return level
+
+
+def _probe_order(rejected: np.ndarray) -> np.ndarray:
+    """The order in which to ask the exact check about the fast check's rejects.
+
+    ``rejected`` (r,) int, increasing: indices of rejected states along a segment.
+    Returns a permutation of ``range(r)``: the runs of consecutive indices bisected
+    breadth-first, all runs' middles first (longer runs first: the fast model's margin
+    is at a run's ends, a real collision deepest inside it), then their halves' middles,
+    and so on. Only the number of exact checks depends on it, not any answer.
+    """
+    r = len(rejected)
+    starts = np.flatnonzero(np.r_[True, np.diff(rejected) != 1])
+    lengths = np.diff(np.r_[starts, r])
+    level = np.concatenate([_bisection_levels(int(n)) for n in lengths])
+    return np.lexsort((np.arange(r), -np.repeat(lengths, lengths), level))
 
 
 def _quiet() -> None:

@@ -193,8 +193,10 @@ def test_ompl_searches_on_the_fast_check_in_batches_and_ends_on_the_exact_one():
         sum(fast_batches),
         exact_calls,
     )
-    # the budget counts states, batched or not
-    assert res.checks == sum(fast_batches)
+    # the budget counts states, batched or not, and a segment asked again as often as
+    # it is asked, though answered from memory (the fast check sees it once): the same
+    # count as without the memory (test_ompl_per_check_savings_give_the_same_paths...)
+    assert sum(fast_batches) <= res.checks
 
     def optimistic(q):  # wrong: sees no obstacle at all
         return np.ones(len(q), bool)
@@ -261,3 +263,157 @@ def test_ompl_says_which_limit_ended_a_failed_search():
 
     assert query(max_checks=300, time_limit=60.0).status == "budget"
     assert query(max_checks=10**9, time_limit=0.3).status == "timeout"
+
+
+# -- the per-check savings change no answer ----------------------------------------------
+# The checker as it was before the exact check's probe order and the segment memory
+# (issue 14): the rejected states in order, in chunks of 2, 4, 8, ..., every segment
+# checked again each time it is asked. The planner must give the same status, path and check
+# count with it as with the shipped one: only the work behind an answer may differ.
+
+
+def _reference_call(self, Q):
+    if not len(Q):
+        return np.ones(0, bool)
+    self.checks += len(Q)
+    if self.fast is None:
+        return self.exact(Q)
+    ok = np.asarray(self.fast(Q), bool).copy()
+    rejected = np.flatnonzero(~ok)
+    pos, size = 0, 2
+    while pos < len(rejected):
+        chunk = rejected[pos : pos + size]
+        ans = self.exact(Q[chunk])
+        ok[chunk] = ans
+        if not ans.all():
+            break
+        pos += size
+        size *= 2
+    return ok
+
+
+def _reference_segment_free(checker, a, b, resolution):
+    Q = densify(np.stack([a, b]), resolution)[1:]
+    n = len(Q)
+    first = np.zeros(n, bool)
+    first[np.linspace(0, n - 1, min(n, 8)).astype(int)] = True
+    return bool(checker(Q[first]).all() and checker(Q[~first]).all())
+
+
+class _Counted:
+    """A validity function counting the states it is asked about."""
+
+    def __init__(self, fn):
+        self.fn, self.states = fn, 0
+
+    def __call__(self, q):
+        self.states += len(q)
+        return self.fn(q)
+
+
+def _both_ways(problem, monkeypatch, **options):
+    """The plan of ``problem`` by the shipped planner and by the reference checker, with
+    the states each asked the fast and the exact check: [(result, fast, exact)] * 2."""
+    from dataclasses import replace
+
+    import tactilekit_plugins.planners.ompl as ompl_planner
+
+    out = []
+    for reference in (False, True):
+        exact = _Counted(problem.is_valid)
+        fast = None if problem.is_valid_fast is None else _Counted(problem.is_valid_fast)
+        with monkeypatch.context() as m:
+            if reference:
+                m.setattr(ompl_planner._Checker, "__call__", _reference_call)
+                m.setattr(ompl_planner, "_segment_free", _reference_segment_free)
+            res = create("planner", "ompl", **options).plan(
+                replace(problem, is_valid=exact, is_valid_fast=fast)
+            )
+        out.append((res, 0 if fast is None else fast.states, exact.states))
+    return out
+
+
+def _assert_same(new, old):
+    assert (new.status, new.checks) == (old.status, old.checks)
+    if old.ok:
+        np.testing.assert_array_equal(new.trajectory.positions, old.trajectory.positions)
+
+
+def test_ompl_per_check_savings_give_the_same_paths_and_checks(monkeypatch):
+    """Seeded queries around a ball (a conservative fast model 25 % bigger: runs of
+    states it rejects wrongly; some from and to states within that margin), through a
+    straight free segment, and into a sealed pocket (failing on the budget): the same
+    status, path and checks as the reference, with fewer states asked to the fast model
+    (the simplification's repeated segments)."""
+    start, goal = -np.ones(6), np.ones(6)
+    free = sphere_obstacle(np.zeros(6), 1.0)
+    big = sphere_obstacle(np.zeros(6), 1.25)
+
+    def sealed(q):  # the goal in a shell no path crosses
+        q = np.atleast_2d(q)
+        return free(q) & ~(np.abs(np.linalg.norm(q - goal, axis=1) - 0.3) < 0.05)
+
+    def sealed_fast(q):
+        q = np.atleast_2d(q)
+        return big(q) & ~(np.abs(np.linalg.norm(q - goal, axis=1) - 0.3) < 0.07)
+
+    beside = np.array([-1.0, -1, -1, -1, -1, 1])
+    near = np.ones(6) * 1.1 / np.sqrt(6)  # inside the fast model's margin
+
+    def query(valid, to, seed, checks, fast, start=start):
+        return six_joint_problem(
+            valid, start, to, time_limit=60.0, resolution=0.02, seed=seed, max_checks=checks,
+            is_valid_fast=fast,
+        )  # fmt: skip
+
+    queries = (
+        [(query(free, goal, s, 20000, big), {}) for s in (3, 4)]
+        + [(query(free, near, s, 20000, big, start=-near), {}) for s in (3, 4, 5)]
+        + [
+            (query(free, goal, 6, 20000, big), {"direct": False}),
+            (query(free, beside, 1, 20000, big), {}),
+            (query(sealed, goal, 1, 500, sealed_fast), {}),
+            (query(sealed, goal, 2, 500, None), {}),  # the exact check alone
+        ]
+    )
+    fast_new = fast_old = 0
+    statuses = []
+    for problem, options in queries:
+        (new, f_new, _), (old, f_old, _) = _both_ways(problem, monkeypatch, **options)
+        _assert_same(new, old)
+        statuses.append(old.status)
+        fast_new, fast_old = fast_new + f_new, fast_old + f_old
+    assert statuses.count("exact") == 7 and statuses.count("budget") == 2
+    assert fast_new < fast_old
+
+
+def test_ompl_arm_queries_give_the_same_paths_and_checks_as_before(monkeypatch):
+    """The explorer's kind of query (the UR5e and the Inspire hand near the big box, the
+    sphere model screening pybullet), solved or failing on the budget: the same status,
+    path and checks as the reference checker (the answers are pybullet's, whatever the
+    sphere model rejects)."""
+    from tactilekit.geometry.catalogue import load_object
+    from tactilekit.sim.scene import make_robot, random_start_pose
+
+    robot = make_robot(load_object("box-big"), create("gripper", "inspire"), arm="ur5e")
+    with robot:
+        arm = robot.arm
+        rng = np.random.default_rng(0)
+        poses = np.array(
+            [
+                random_start_pose(robot.world.shape, rng, standoff=rng.uniform(0.01, 0.05))
+                for _ in range(60)
+            ]
+        )
+        q, ok = arm.ik(poses)
+        q = q[ok][arm.is_valid(q[ok])]
+        statuses = []
+        for k in (0, 7, 11):  # solved after a blocked straight try, failed, solved
+            problem = PlanningProblem(
+                arm.joint_names, arm.lower, arm.upper, q[k], q[-1 - k], arm.is_valid,
+                time_limit=60.0, seed=k, max_checks=200, is_valid_fast=arm.is_valid_fast,
+            )  # fmt: skip
+            (new, _, _), (old, _, _) = _both_ways(problem, monkeypatch)
+            _assert_same(new, old)
+            statuses.append(old.status)
+    assert statuses == ["exact", "budget", "exact"]
