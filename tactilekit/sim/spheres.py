@@ -492,8 +492,12 @@ class _ObjectDistance:
         from ..geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
 
         # the signed distance is the exact distance (analytic, or a closest point solved
-        # to 1e-12): never below the distance to the bounding sphere
+        # to 1e-12): never below the signed distance to the shape's own bounding box
+        # (it contains the shape), which is much cheaper than the elliptic cylinder's
         self.exact = type(shape) in (Box, Cylinder, Ellipsoid, Sphere)
+        if self.exact:
+            self._frame = np.asarray(shape.geometry_pose, float)
+            self._half = np.asarray(shape._local_half_extents(), float)
         if kind in ("sphere", "box", "cylinder"):  # pybullet's primitive is the shape
             return
         if hasattr(shape, "prepare"):  # a MeshShape: read its SDF grid directly
@@ -561,6 +565,22 @@ class _ObjectDistance:
             return d - self.outset if outset else d
         d = self.lower_bound_t(np.asarray(x).T)
         return d if outset else d + self.outset
+
+    def box_bound_t(self, x: np.ndarray) -> np.ndarray:
+        """(n,) float64: at most :meth:`lower_bound` of points ``x`` (3, n) for an
+        :attr:`exact` shape, to rounding (1e-15 m): the signed distance to its box."""
+        R, t = self._frame[:3, :3], self._frame[:3, 3]
+        e = np.abs(R.T @ (x.astype(np.float64) - t[:, None]))
+        e -= self._half[:, None]
+        inside = np.minimum(np.maximum(np.maximum(e[0], e[1]), e[2]), 0.0)
+        np.maximum(e, 0.0, out=e)
+        d = e[0] * e[0]
+        d += e[1] * e[1]
+        d += e[2] * e[2]
+        np.sqrt(d, out=d)
+        d += inside
+        d -= self.outset
+        return d
 
     def lower_bound_t(self, x: np.ndarray) -> np.ndarray:
         """(n,) float64: :meth:`lower_bound` of points ``x`` (3, n), the coordinate first
@@ -723,8 +743,8 @@ GROUP = 6
 #: Rejected configurations :meth:`SphereModel.check` remembers (see there).
 REMEMBER = 4096
 #: How much farther than its reach a sphere must be from an exact-distance object's
-#: bounding sphere to go unasked, m: far above float32's rounding of the distances
-#: (1e-7 m), so skipping it changes no answer.
+#: bounding box to go unasked, m: far above the rounding of the distances (1e-7 m in
+#: float32), so skipping it changes no answer.
 FAR_SLACK = 5e-4
 
 
@@ -1222,17 +1242,15 @@ class SphereModel:
             d = self.object.lower_bound_t(X.reshape(3, -1)).reshape(len(kk), -1)
             bad[kk[np.any(d < lim.sphere[gg], axis=1)]] = True
             return bad
-        # an exact distance is at least the distance to the bounding sphere: a sphere
-        # farther from it than its reach plus FAR_SLACK cannot touch (what the group
-        # test does for a group, sphere by sphere), and is not asked
-        gx, gy, gz = X[0] - c[0], X[1] - c[1], X[2] - c[2]
-        d2 = gx * gx
-        d2 += gy * gy
-        d2 += gz * gz
-        ask = np.flatnonzero(d2 < lim.object_far2[gg])
+        # an exact distance is at least the distance to the shape's box: a sphere
+        # farther from the box than its reach plus FAR_SLACK cannot touch, and is not
+        # asked (FAR_SLACK is far above the rounding of either distance)
+        X = X.reshape(3, -1)
+        reach = lim.sphere[gg].reshape(-1)
+        ask = np.flatnonzero(self.object.box_bound_t(X) < reach + FAR_SLACK)
         if len(ask):
-            d = self.object.lower_bound_t(np.take(X.reshape(3, -1), ask, axis=1))
-            touch = ask[d < np.take(lim.sphere[gg], ask)]
+            d = self.object.lower_bound_t(np.take(X, ask, axis=1))
+            touch = ask[d < np.take(reach, ask)]
             bad[kk[touch // GROUP]] = True
         return bad
 
@@ -1345,8 +1363,6 @@ class _Limits:
         self.sphere = model._Rr + margin  # (G, GROUP): a sphere's reach, m
         self.sphere32 = _up32(self.sphere)  # against the table's float32 distances
         self.object_r2 = ((model.object.radius + GR) ** 2).astype(np.float32)
-        far = model.object.radius + self.sphere + FAR_SLACK
-        self.object_far2 = np.where(far > 0, far * far, 0.0).astype(np.float32)
         self.owner_r2 = _up32((model._owner_r + margin) ** 2)
         pa, pb = model._pa, model._pb
         self.group_r2 = _up32((GR[pa] + GR[pb] - margin) ** 2)
