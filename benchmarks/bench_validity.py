@@ -11,10 +11,13 @@ episodes with and without the sphere model and prints the median and p95 of the
 decision step's validity, planning and total times. With ``--arms`` it measures the
 same for each arm named (the UR5e by default; ``all``: every registered arm), ``-n``
 configurations per arm, whether or not the arm's spec has ``sphere_model`` set (that is
-what this measures).
+what this measures). With ``--baseline FILE`` (a ``tactilekit/sim/spheres.py`` of another
+revision, e.g. ``git show HEAD~1:tactilekit/sim/spheres.py > /tmp/spheres_old.py``) it
+also times that file's model on the same configurations, alternating with this one's,
+and checks that both give the same answers.
 
     OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_validity.py [-n 100000]
-        [--arms ur5e,panda | all] [--episodes 3] [--json]
+        [--arms ur5e,panda | all] [--episodes 3] [--baseline FILE] [--json]
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import sys
 import time
 
 import numpy as np
-from _common import best_time
+from _common import wall_times
 
 OBJECTS = ("ball-small", "box-big", "cylinder-dr", "lumpy-mesh")
 EPISODES = (("ball-small", "rolling"), ("box-big", "grasp"), ("cylinder-small", "grazing"))
@@ -46,7 +49,19 @@ def _object(name: str):
     return load_object(name)
 
 
-def validity(n_total: int, arm: str = "ur5e") -> list[dict]:
+def _baseline_module(path: str):
+    """The sphere model module in ``path``, loaded inside ``tactilekit.sim`` (its
+    relative imports resolve there)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("tactilekit.sim._spheres_baseline", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def validity(n_total: int, arm: str = "ur5e", baseline: str | None = None) -> list[dict]:
     from tactilekit.plugins import create
     from tactilekit.sim import collision
     from tactilekit.sim.scene import make_robot
@@ -61,7 +76,16 @@ def validity(n_total: int, arm: str = "ur5e") -> list[dict]:
             model = robot.arm.spheres
             build = time.perf_counter() - t
             fast = model.check(Q)
-            t_fast = best_time(lambda Q=Q, model=model: model.check(Q), 3)
+            models = [model]
+            if baseline:
+                models.append(_baseline_module(baseline).SphereModel(robot.world))
+                base = models[1].check(Q)
+            # the fastest of 3 calls each, alternating when there is a baseline
+            best = [np.inf] * len(models)
+            for _ in range(3):
+                for i, m in enumerate(models):
+                    best[i] = min(best[i], wall_times(lambda Q=Q, m=m: m.check(Q), 1)[0])
+            t_fast = best[0]
             t = time.perf_counter()
             exact = collision.is_valid(robot.world, Q)
             t_exact = time.perf_counter() - t
@@ -86,6 +110,12 @@ def validity(n_total: int, arm: str = "ur5e") -> list[dict]:
                     "model_build_s": build,
                 }
             )
+            if baseline:
+                rows[-1] |= {
+                    "baseline_per_s": len(Q) / best[1],
+                    "speedup": best[1] / t_fast,
+                    "baseline_equal": bool(np.array_equal(base, fast)),
+                }
     return rows
 
 
@@ -134,6 +164,7 @@ def main() -> None:
     ap.add_argument("-n", type=int, default=100_000, help="configurations over all objects")
     ap.add_argument("--arms", default="ur5e", help="comma-separated arm names, or all")
     ap.add_argument("--episodes", type=int, default=0, help="short arm episodes to time (0-3)")
+    ap.add_argument("--baseline", help="a spheres.py of another revision to time beside this one")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -151,22 +182,38 @@ def main() -> None:
         except UnknownNameError as exc:
             print(f"error: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
+    if args.baseline and not os.path.isfile(args.baseline):
+        print(f"error: no baseline file {args.baseline}", file=sys.stderr)
+        raise SystemExit(2)
     torch.set_num_threads(1)  # one core, as a benchmark trial runs
-    rows = [r for a in arms for r in validity(args.n, a)]
+    rows = [r for a in arms for r in validity(args.n, a, args.baseline)]
     eps = episodes(args.episodes) if args.episodes else {}
     if args.json:
         print(json.dumps({"validity": rows, "episodes": eps}, indent=1))
         return
+    extra = " baseline /s | speedup | same answers |" if args.baseline else ""
     print("| arm | object | configurations | spheres /s | pybullet /s | ratio "
-          "| screened is_valid /s | unsafe | false positives |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
+          f"| screened is_valid /s | unsafe | false positives |{extra}")  # fmt: skip
+    print("|---" * (9 + 3 * bool(args.baseline)) + "|")
     for r in rows:
-        print(
+        line = (
             f"| {r['arm']} | {r['object']} | {r['configurations']} ({r['pybullet_free']} free) "
             f"| {r['spheres_per_s']:.0f} | {r['pybullet_per_s']:.0f} | {r['ratio']:.1f} "
             f"| {r['screened_is_valid_per_s']:.0f} | {r['unsafe']} "
             f"| {100 * r['false_positive_rate']:.1f} % |"
         )
+        if args.baseline:
+            line += f" {r['baseline_per_s']:.0f} | {r['speedup']:.2f} | {r['baseline_equal']} |"
+        print(line)
+    for a in arms:  # over all objects: configurations over the summed best times
+        mine = [r for r in rows if r["arm"] == a]
+        n = sum(r["configurations"] for r in mine)
+        rate = n / sum(r["configurations"] / r["spheres_per_s"] for r in mine)
+        text = f"{a}: spheres {rate:.0f} configurations/s over all objects"
+        if args.baseline:
+            base = n / sum(r["configurations"] / r["baseline_per_s"] for r in mine)
+            text += f", baseline {base:.0f}/s, speedup {rate / base:.2f}"
+        print(text)
     for label, t in eps.items():
         print(
             f"{label}: {t['decisions']} decisions; validity median {t['validity_median']:.3f} s "
