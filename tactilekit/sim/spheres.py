@@ -379,7 +379,7 @@ class _Chain:
                 t_par = self.base[:3, 3, None]
             else:
                 Fp = F[slot[par]]
-                P = (W[n].T @ Fp[:3].reshape(3, 3 * k)).reshape(-1, 3, k)
+                P = (W[n].T @ Fp[:3].reshape(3, 3 * k)).reshape(W[n].shape[1], 3, k)
                 t_par = Fp[3]
             if revolute[n]:
                 # Rodrigues: R X (I + sin q K + (1 - cos q) K^2), K the axis's cross matrix
@@ -742,6 +742,9 @@ HAND = -2  # group id of the gripper (its spheres ride on tool0)
 GROUP = 6
 #: Rejected configurations :meth:`SphereModel.check` remembers (see there).
 REMEMBER = 4096
+#: A batch of at most this many configurations takes the check's paths with fewer numpy
+#: calls (a planner's edges: 8 states, then the rest), a larger one those with less work.
+SMALL = 64
 #: How much farther than its reach a sphere must be from an exact-distance object's
 #: bounding box to go unasked, m: far above the rounding of the distances (1e-7 m in
 #: float32), so skipping it changes no answer.
@@ -1202,11 +1205,50 @@ class SphereModel:
 
     def _group_centres(self, T: np.ndarray) -> np.ndarray:
         """(3, G, k) float32: the groups' bounding-sphere centres in the world."""
+        if T.shape[-1] <= SMALL:  # few configurations: every group at once (fewer calls)
+            F = T[self._frame].reshape(len(self._frame), 12, -1).transpose(1, 0, 2)
+            return _rotate(F, self._Gc64.T[:, :, None], F[9:].astype(np.float32), ...)
         Cw = np.empty((3, len(self._frame), T.shape[-1]), np.float32)
         for fi, g in self._frame_groups:
             F = T[fi].reshape(12, -1)
-            Cw[:, g] = _rotate(F, self._Gc64[g].T[:, :, None], F[9:].astype(np.float32), None)
+            Cw[:, g] = _rotate(F, self._Gc64[g].T[:, :, None], F[9:].astype(np.float32), ...)
         return Cw
+
+    def _block_pairs(
+        self, Cw: np.ndarray, lim: _Limits, near: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The groups' pairs (their indices, and the configurations') whose bounding
+        spheres overlap where their owners' do: for each owners' pair near, its groups'
+        pairs at the configurations where it is, one dense block (groups of one x groups
+        of the other x configurations)."""
+        pp, kk = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+        for o, (ga, gb, P) in enumerate(self._owner_blocks):
+            kp = np.flatnonzero(near[o])
+            if not len(kp):
+                continue
+            A, B = Cw[:, ga[:, None], kp], Cw[:, gb[:, None], kp]
+            g = A[0][:, None] - B[0][None]
+            d2 = g * g
+            g = A[1][:, None] - B[1][None]
+            d2 += g * g
+            g = A[2][:, None] - B[2][None]
+            d2 += g * g
+            a, b, n = np.nonzero(d2 < lim.block_r2[o])
+            pp.append(P[a, b])
+            kk.append(kp[n])
+        return np.concatenate(pp), np.concatenate(kk)
+
+    def _pair_near(self, Cw: np.ndarray, lim: _Limits, near: np.ndarray) -> np.ndarray:
+        """(pairs, k) bool: the groups' pairs whose bounding spheres overlap where their
+        owners' do, every pair at once."""
+        gap = np.take(Cw, self._pa, axis=1)
+        gap -= np.take(Cw, self._pb, axis=1)
+        d2 = gap[0] * gap[0]
+        d2 += gap[1] * gap[1]
+        d2 += gap[2] * gap[2]
+        close = d2 < lim.group_r2[:, None]
+        close &= near[self._owner_pair]
+        return close
 
     def _table_hits(self, T: np.ndarray, Cw: np.ndarray, lim: _Limits, b: int) -> np.ndarray:
         """(k,) bool: configurations whose spheres reach into part ``b`` of the table."""
@@ -1218,7 +1260,7 @@ class SphereModel:
         gg, kk = np.nonzero(near)
         bad = np.zeros(T.shape[-1], bool)
         if len(kk):
-            d = _part_distance_t(part, self._spheres(T, kk, gg))
+            d = _part_distance_t(part, lim.table_frames[b], self._spheres(T, kk, gg))
             bad[kk[np.any(d < lim.sphere32[gg], axis=1)]] = True
         return bad
 
@@ -1273,26 +1315,12 @@ class SphereModel:
         d2 += gap[2] * gap[2]
         near = d2 < lim.owner_r2[:, None]  # (owner pairs, k)
         bad = np.zeros(k, bool)
-        # each owners' pair near: its groups' pairs at the configurations where it is,
-        # one dense block (groups of one x groups of the other x configurations)
-        pp, kk = [], []
-        for o, (ga, gb, P) in enumerate(self._owner_blocks):
-            kp = np.flatnonzero(near[o])
-            if not len(kp):
-                continue
-            A, B = Cw[:, ga[:, None], kp], Cw[:, gb[:, None], kp]
-            g = A[0][:, None] - B[0][None]
-            d2 = g * g
-            g = A[1][:, None] - B[1][None]
-            d2 += g * g
-            g = A[2][:, None] - B[2][None]
-            d2 += g * g
-            a, b, n = np.nonzero(d2 < lim.block_r2[o])
-            pp.append(P[a, b])
-            kk.append(kp[n])
-        if not pp:
+        if k <= SMALL:  # few configurations: every pair in one block (fewer calls)
+            pp, kk = np.nonzero(self._pair_near(Cw, lim, near))
+        else:
+            pp, kk = self._block_pairs(Cw, lim, near)
+        if not len(kk):
             return bad
-        pp, kk = np.concatenate(pp), np.concatenate(kk)
         for lo in range(0, len(kk), 20_000):  # bounded temporaries
             ks, ps = kk[lo : lo + 20_000], pp[lo : lo + 20_000]
             xa, xb = self._spheres(T, ks, self._pa[ps]), self._spheres(T, ks, self._pb[ps])
@@ -1330,7 +1358,7 @@ def _rotate(M: np.ndarray, C: np.ndarray, t: np.ndarray, ax: Any) -> np.ndarray:
         np.multiply(M[i][ax], C[0], out=x, casting="same_kind")
         np.add(M[3 + i][ax] * C[1], x, out=x, casting="same_kind")
         np.add(M[6 + i][ax] * C[2], x, out=x, casting="same_kind")
-        x += t[i] if ax is None else t[i][ax]
+        x += t[i][ax]
     return out
 
 
@@ -1360,6 +1388,7 @@ class _Limits:
             (centre.astype(np.float32), (half + GR[:, None]).astype(np.float32), part)
             for (centre, half), part in parts
         ]
+        self.table_frames = [_part_frame(part) for _, part in parts]
         self.sphere = model._Rr + margin  # (G, GROUP): a sphere's reach, m
         self.sphere32 = _up32(self.sphere)  # against the table's float32 distances
         self.object_r2 = ((model.object.radius + GR) ** 2).astype(np.float32)
@@ -1372,16 +1401,23 @@ class _Limits:
         self.pair_r2 = np.where(r > 0, _up32(np.maximum(r, 0.0) ** 2), np.float32(-1.0))
 
 
-def _part_distance_t(part: tuple, x: np.ndarray) -> np.ndarray:
-    """:meth:`_Body._part_distance` of points ``x`` (3, ...) float32, coordinate first."""
-    inv, kind, prm = part
-    # the float32 rotation's values in float64, indexed as _rotate's M
+def _part_frame(part: tuple) -> tuple[np.ndarray | None, np.ndarray]:
+    """A table part's float32 rotation as :func:`_rotate`'s ``M`` (None for an upright
+    part: x 1 + 0 + 0 is x) and its float32 origin."""
+    inv = part[0]
     R, t = inv[:3, :3].astype(np.float32), inv[:3, 3].astype(np.float32)
-    if np.array_equal(R, np.eye(3)):  # an upright part (the table's): x 1 + 0 + 0 is x
+    return (None if np.array_equal(R, np.eye(3)) else R.astype(np.float64).T.reshape(9)), t
+
+
+def _part_distance_t(part: tuple, frame: tuple, x: np.ndarray) -> np.ndarray:
+    """:meth:`_Body._part_distance` of points ``x`` (3, ...) float32, coordinate first
+    (``frame``: the part's :func:`_part_frame`)."""
+    _, kind, prm = part
+    M, t = frame
+    if M is None:
         local = [x[i] + t[i] for i in range(3)]
     else:
-        M = R.astype(np.float64).T.reshape(9)
-        local = list(_rotate(M, x.astype(np.float64), t, None))
+        local = list(_rotate(M, x.astype(np.float64), t, ...))
     if kind == "box":
         h = prm.astype(np.float32)
         d = [np.abs(local[i]) - h[i] for i in range(3)]
