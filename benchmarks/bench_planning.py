@@ -281,7 +281,9 @@ def per_check(args) -> None:
     if args.profile:
         import pstats
 
-        pstats.Stats(str(args.profile)).sort_stats("tottime").print_stats(15)
+        # after the JSON, not into it
+        stream = sys.stderr if args.json else sys.stdout
+        pstats.Stats(str(args.profile), stream=stream).sort_stats("tottime").print_stats(15)
 
 
 def main() -> None:

@@ -154,7 +154,9 @@ def _segment_free(checker: _Checker, a: np.ndarray, b: np.ndarray, resolution: f
     return free
 
 
-@functools.lru_cache(maxsize=256)
+# A run is at most a segment's states (hundreds at the explorer's resolution): the cache
+# holds every length a query meets, a few MB at most.
+@functools.lru_cache(maxsize=2048)
 def _bisection_levels(n: int) -> np.ndarray:
     """(n,) int: the depth at which a breadth-first bisection of ``range(n)`` reaches
     each position (the middle 0, the middles of the halves 1, ...)."""
@@ -172,6 +174,14 @@ def _bisection_levels(n: int) -> np.ndarray:
     return level
 
 
+@functools.lru_cache(maxsize=2048)
+def _bisection_order(n: int) -> np.ndarray:
+    """(n,) int: ``range(n)`` in breadth-first bisection order (one run's probe order)."""
+    order = np.argsort(_bisection_levels(n), kind="stable")
+    order.flags.writeable = False
+    return order
+
+
 def _probe_order(rejected: np.ndarray) -> np.ndarray:
     """The order in which to ask the exact check about the fast check's rejects.
 
@@ -182,8 +192,11 @@ def _probe_order(rejected: np.ndarray) -> np.ndarray:
     and so on. Only the number of exact checks depends on it, not any answer.
     """
     r = len(rejected)
-    starts = np.flatnonzero(np.r_[True, np.diff(rejected) != 1])
-    lengths = np.diff(np.r_[starts, r])
+    breaks = np.flatnonzero(np.diff(rejected) != 1) + 1
+    if not len(breaks):  # one run, the usual case
+        return _bisection_order(r)
+    bounds = np.concatenate(([0], breaks, [r]))
+    lengths = np.diff(bounds)
     level = np.concatenate([_bisection_levels(int(n)) for n in lengths])
     return np.lexsort((np.arange(r), -np.repeat(lengths, lengths), level))
 
