@@ -93,9 +93,10 @@ def test_wheel_ships_plugins_under_own_name(fresh_env):
     _, wheel, _ = fresh_env
     names = zipfile.ZipFile(wheel).namelist()
     assert any(n.startswith("tactilekit_plugins/planners/ompl.py") for n in names)
-    weights = ROOT / "plugins/completers/spvd/weights/spvd-primitives.safetensors"
-    if weights.exists():  # the trained model ships inside the wheel
-        assert "tactilekit_plugins/completers/spvd/weights/spvd-primitives.safetensors" in names
+    for name in ("spvd-noise", "spvd-primitives"):  # the default, and the prior-seeded
+        weights = ROOT / f"plugins/completers/spvd/weights/{name}.safetensors"
+        if weights.exists():  # the trained models ship inside the wheel
+            assert f"tactilekit_plugins/completers/spvd/weights/{name}.safetensors" in names
     assert not any(n.startswith("plugins/") for n in names)
     ep = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(ep).decode()

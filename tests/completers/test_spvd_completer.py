@@ -368,10 +368,25 @@ def test_shipped_default_model_loads_and_completes():
     from tactilekit.testing import check_completer
 
     completer = create("completer", "spvd")
-    # The shipped sampler: the superquadric fit noised to t = 200, then the checkpoint's
-    # 10 DDIM steps as 4 of DPM-Solver++(2M) on the quadratic grid.
-    assert completer.train_step > 1000 and completer.steps == 4
+    # The shipped sampler is the paper's, from pure noise: 6 DPM-Solver++(2M) steps on
+    # the quadratic grid, no guidance (docs/completion.md, "The default from noise").
+    assert completer.train_step > 1000 and completer.steps == 6
     assert completer.solver == "dpm++2m" and completer.spacing == "quadratic"
+    assert completer.prior_name is None and completer.guidance == 1.0
+    check_completer(completer, n_points=256)
+
+
+def test_the_earlier_prior_seeded_weights_still_ship_and_complete():
+    from tactilekit_plugins.completers.spvd.completer import DEFAULT_CHECKPOINT
+
+    path = DEFAULT_CHECKPOINT.parent / "spvd-primitives.safetensors"
+    if not path.is_file():
+        pytest.skip("no shipped weights in this checkout")
+    from tactilekit.testing import check_completer
+
+    completer = SPVDCompleter(path)
+    # the superquadric fit noised to t = 200, then its 10 DDIM steps as 4 of DPM-Solver++
+    assert completer.steps == 4 and completer.solver == "dpm++2m"
     assert completer.prior_name == "superquadric" and completer.prior_t == 200
     check_completer(completer, n_points=256)
 

@@ -268,9 +268,9 @@ def test_the_noise_start_weights_load_and_sample_from_noise():
 
     completer = SPVDCompleter(path, device="cpu")
     # The long run's EMA weights (with the global contact code), sampled the paper's way
-    # from noise: 8 DPM-Solver++(2M) steps with classifier-free guidance 2.
-    assert completer.prior_name is None and completer.steps == 8
-    assert completer.solver == "dpm++2m" and completer.guidance == 2.0
+    # from noise: 6 DPM-Solver++(2M) steps, no guidance (the shipped default).
+    assert completer.prior_name is None and completer.steps == 6
+    assert completer.solver == "dpm++2m" and completer.guidance == 1.0
     assert completer.config.global_dim > 0
     extra = json.loads(load_checkpoint(path).metadata["extra"])
     # Each session's run restarts its step count from the committed weights (runs/ does

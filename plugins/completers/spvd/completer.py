@@ -17,8 +17,10 @@ from tactilekit.types import Belief, TactileCloud
 
 from .preprocess import estimate_normals, normalization
 
-#: The shipped weights, trained on simulated contacts on primitives.
-DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-primitives.safetensors"
+#: The shipped default weights: the long run's EMA, sampled from noise (the paper's
+#: sampler). ``weights/spvd-primitives.safetensors``, the earlier default seeded by the
+#: superquadric fit, ships beside them (docs/completion.md).
+DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-noise.safetensors"
 #: DDIM steps when neither the caller nor the checkpoint says (see docs/completion.md).
 DEFAULT_STEPS = 10
 #: DPM-Solver++(2M) steps per DDIM step of the same quality (measured, docs/completion.md).
@@ -73,7 +75,7 @@ class SPVDCompleter(Completer):
     ----------
     checkpoint : str or Path, optional
         A ``.safetensors`` checkpoint written by ``train``; None uses the shipped
-        ``weights/spvd-primitives.safetensors``.
+        ``weights/spvd-noise.safetensors`` (:data:`DEFAULT_CHECKPOINT`).
     steps : int, optional
         Denoising steps (network calls); defaults to the checkpoint's recommendation,
         else 10. A checkpoint that names no solver recommends DDIM steps: DPM-Solver++
