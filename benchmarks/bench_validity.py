@@ -14,10 +14,11 @@ configurations per arm, whether or not the arm's spec has ``sphere_model`` set (
 what this measures). With ``--baseline FILE`` (a ``tactilekit/sim/spheres.py`` of another
 revision, e.g. ``git show HEAD~1:tactilekit/sim/spheres.py > /tmp/spheres_old.py``) it
 also times that file's model on the same configurations, alternating with this one's,
-and checks that both give the same answers.
+and checks that both give the same answers. ``--cpu-time`` times the sphere models by
+this process's CPU time instead of the wall time (pybullet stays wall time).
 
     OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_validity.py [-n 100000]
-        [--arms ur5e,panda | all] [--episodes 3] [--baseline FILE] [--json]
+        [--arms ur5e,panda | all] [--episodes 3] [--baseline FILE] [--cpu-time] [--json]
 """
 
 from __future__ import annotations
@@ -61,7 +62,17 @@ def _baseline_module(path: str):
     return module
 
 
-def validity(n_total: int, arm: str = "ur5e", baseline: str | None = None) -> list[dict]:
+def _cpu_call(fn) -> float:
+    """CPU seconds of one call of ``fn()`` (this process: less disturbed by other jobs on
+    a shared machine than the wall time)."""
+    t = time.process_time()
+    fn()
+    return time.process_time() - t
+
+
+def validity(
+    n_total: int, arm: str = "ur5e", baseline: str | None = None, cpu_time: bool = False
+) -> list[dict]:
     from tactilekit.plugins import create
     from tactilekit.sim import collision
     from tactilekit.sim.scene import make_robot
@@ -84,7 +95,8 @@ def validity(n_total: int, arm: str = "ur5e", baseline: str | None = None) -> li
             best = [np.inf] * len(models)
             for _ in range(3):
                 for i, m in enumerate(models):
-                    best[i] = min(best[i], wall_times(lambda Q=Q, m=m: m.check(Q), 1)[0])
+                    call = lambda Q=Q, m=m: m.check(Q)  # noqa: E731
+                    best[i] = min(best[i], _cpu_call(call) if cpu_time else wall_times(call, 1)[0])
             t_fast = best[0]
             t = time.perf_counter()
             exact = collision.is_valid(robot.world, Q)
@@ -165,6 +177,9 @@ def main() -> None:
     ap.add_argument("--arms", default="ur5e", help="comma-separated arm names, or all")
     ap.add_argument("--episodes", type=int, default=0, help="short arm episodes to time (0-3)")
     ap.add_argument("--baseline", help="a spheres.py of another revision to time beside this one")
+    ap.add_argument(
+        "--cpu-time", action="store_true", help="time the sphere models by CPU time, not wall"
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -186,7 +201,7 @@ def main() -> None:
         print(f"error: no baseline file {args.baseline}", file=sys.stderr)
         raise SystemExit(2)
     torch.set_num_threads(1)  # one core, as a benchmark trial runs
-    rows = [r for a in arms for r in validity(args.n, a, args.baseline)]
+    rows = [r for a in arms for r in validity(args.n, a, args.baseline, args.cpu_time)]
     eps = episodes(args.episodes) if args.episodes else {}
     if args.json:
         print(json.dumps({"validity": rows, "episodes": eps}, indent=1))
