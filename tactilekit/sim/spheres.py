@@ -563,8 +563,7 @@ class _ObjectDistance:
         if self.grid is None:
             d = self._sdf(x)
             return d - self.outset if outset else d
-        d = self.lower_bound_t(np.asarray(x).T)
-        return d if outset else d + self.outset
+        return self.lower_bound_t(np.asarray(x).T, outset)
 
     def box_bound_t(self, x: np.ndarray) -> np.ndarray:
         """(n,) float64: at most :meth:`lower_bound` of points ``x`` (3, n) for an
@@ -582,11 +581,11 @@ class _ObjectDistance:
         d -= self.outset
         return d
 
-    def lower_bound_t(self, x: np.ndarray) -> np.ndarray:
+    def lower_bound_t(self, x: np.ndarray, outset: bool = True) -> np.ndarray:
         """(n,) float64: :meth:`lower_bound` of points ``x`` (3, n), the coordinate first
         (the same values: every step as before, on contiguous rows)."""
         if self.grid is None:
-            return self.lower_bound(np.ascontiguousarray(x.T))
+            return self.lower_bound(np.ascontiguousarray(x.T), outset)
         g = self.grid
         # one product as before (numpy's float64 matmul sums as it did on (n, 3))
         local = self._inv[:3, :3] @ x.astype(np.float64)
@@ -613,7 +612,8 @@ class _ObjectDistance:
             tri = _trilinear(g.grid_values, g.shape, np.take(gi, idx, axis=1))
             tri -= self.lipschitz
             d[idx] = tri
-        d -= self.outset
+        if outset:
+            d -= self.outset
         return d
 
 
