@@ -24,6 +24,7 @@ from ..interfaces import Arm, Robot
 from ..sensor_model import SensorModel
 from ..types import TactileCloud, TactileFrame, Trajectory
 from . import collision
+from .arm import configurations
 from .force_control import ForceControl, Motion, Outcome
 from .sensing import SATURATION_DEPTH, SKIN_DEPTH, TaxelSensor
 from .world import World, _moved
@@ -70,6 +71,9 @@ class SimArm(Arm):
         self.lower = self.kinematics.lower.copy()
         self.upper = self.kinematics.upper.copy()
         self._spheres = None
+        #: (hand_object, margin, fingers) and the states the last is_valid_fast call
+        #: rejected (their bytes): is_valid does not ask the sphere model about them again
+        self._fast_rejected: tuple[tuple, frozenset[bytes]] = ((), frozenset())
 
     def joint_positions(self) -> np.ndarray:
         """(6,) float64: the arm's joints now, rad."""
@@ -89,13 +93,41 @@ class SimArm(Arm):
         """The distinct solutions 64 random starts find for one palm pose (4, 4)."""
         return self.kinematics.ik_candidates(palm_pose, num_retries=64)
 
-    def is_valid(self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0) -> np.ndarray:
+    def is_valid(
+        self,
+        q: np.ndarray,
+        hand_object: bool = True,
+        margin: float = 0.0,
+        *,
+        screened: bool = False,
+    ) -> np.ndarray:
         """(k,) bool for ``q : (k, 6)``: :func:`tactilekit.sim.collision.is_valid`'s
         answers; ``margin`` (m) counts near misses as collisions. The sphere model
-        clears what it can first, pybullet checks only the rest."""
+        clears what it can first, pybullet checks only the rest.
+
+        ``screened=True``: the caller has just had these states rejected by
+        :meth:`is_valid_fast` (same ``hand_object`` and ``margin``), so the sphere model
+        would clear none of them and is not asked again; pybullet checks them all. The
+        answers are the same either way (the model only ever clears free states); only
+        the work differs, and a state the model would clear costs pybullet's check
+        instead of the model's."""
         # an arm without a sphere fit (spec.sphere_model False) is checked exactly
-        screen = self.spheres if self.world.arm.spec.sphere_model else None
+        screen = self.spheres if self.world.arm.spec.sphere_model and not screened else None
+        if screen is not None and self._fast_rejected[1]:
+            # A planner asks is_valid about the states is_valid_fast has just rejected
+            # (the ompl planner through PlanningProblem.is_valid, which takes no flag):
+            # the model would reject them again, so it is not asked (a sixth of the
+            # exact check's time; issue 14). Skipping the screen changes no answer.
+            key, rejected = self._fast_rejected
+            if key == self._fast_key(hand_object, margin):
+                Q = configurations(q, self.world.arm.dof)
+                if all(row.tobytes() in rejected for row in Q):
+                    screen = None
         return collision.is_valid(self.world, q, margin, hand_object, screen=screen)
+
+    def _fast_key(self, hand_object: bool, margin: float) -> tuple:
+        # the fingers change the gripper's spheres, so the model's answers
+        return (bool(hand_object), float(margin), self.world.hand_q.tobytes())
 
     def is_valid_fast(
         self, q: np.ndarray, hand_object: bool = True, margin: float = 0.0
@@ -103,10 +135,19 @@ class SimArm(Arm):
         """(k,) bool: the sphere model alone (:class:`tactilekit.sim.spheres.SphereModel`),
         about 10x faster than :meth:`is_valid`; conservative, so it may reject a free
         configuration near an obstacle (within a few mm), never accept a colliding one.
-        An arm without a sphere fit gets :meth:`is_valid` (exact pybullet)."""
+        An arm without a sphere fit gets :meth:`is_valid` (exact pybullet).
+
+        The states it rejects are remembered until the next call: :meth:`is_valid` asked
+        about only those checks them with pybullet alone, as with ``screened=True``."""
         if not self.world.arm.spec.sphere_model:
             return self.is_valid(q, hand_object, margin)
-        return self.spheres.check(q, hand_object, margin)
+        ok = self.spheres.check(q, hand_object, margin)
+        Q = configurations(q, self.world.arm.dof)
+        self._fast_rejected = (
+            self._fast_key(hand_object, margin),
+            frozenset(row.tobytes() for row in Q[~ok]),
+        )
+        return ok
 
     @property
     def spheres(self) -> SphereModel:

@@ -204,3 +204,69 @@ def test_palm_facing_points_the_palm_normal_and_keeps_the_gripper_axis_across_it
     np.testing.assert_allclose(T[:3, 0], [1.0, 0, 0], atol=1e-15)  # the part along z dropped
     np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-15)
     assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
+
+
+def _bits(values) -> bytes:
+    return np.asarray(values, np.float64).tobytes()
+
+
+def test_world_rotation_helpers_give_scipys_floats_bit_for_bit():
+    # set_arm's plain-float conversions stand in for transforms' scipy ones: pybullet
+    # must get the very same floats (every branch of the matrix -> quaternion formula:
+    # random rotations, half turns about each axis, near-identities)
+    from tactilekit.sim.world import _quat_to_rows, _rows_to_quat
+    from tactilekit.transforms import (
+        axis_angle,
+        matrix_to_quat,
+        quat_to_matrix,
+        random_rotations,
+    )
+
+    rng = np.random.default_rng(3)
+    Rs = list(random_rotations(rng, 20000))
+    for axis in ("x", "y", "z"):
+        Rs += [axis_angle(axis, a) for a in (np.pi, np.pi - 1e-9, -np.pi, 1e-12, 0.0)]
+    branches = set()
+    for R in Rs:
+        d = [R[0, 0], R[1, 1], R[2, 2], np.trace(R)]
+        branches.add(int(np.argmax(d)))
+        assert _bits(_rows_to_quat(R.tolist())) == _bits(matrix_to_quat(R))
+    assert branches == {0, 1, 2, 3}
+    quats = rng.normal(size=(20000, 4)) * rng.uniform(0.5, 2.0, size=(20000, 1))
+    for q in quats:
+        assert _bits(_quat_to_rows(q.tolist())) == _bits(quat_to_matrix(q))
+    with pytest.raises(ValueError):
+        _quat_to_rows([np.nan, 0.0, 0.0, 1.0])
+
+
+@pytest.mark.parametrize("gripper_name", ["pincer", "inspire"])
+def test_set_arm_gives_pybullet_the_poses_of_the_scipy_path(
+    gripper_name, pincer, shapes, monkeypatch
+):
+    # the gripper base pose and quaternion pybullet gets are those of the plain
+    # tool0_pose() @ flange @ mount() @ inertial path through scipy, float for float
+    from tactilekit.plugins import create
+    from tactilekit.sim import world as world_module
+    from tactilekit.transforms import matrix_to_quat
+
+    gripper = pincer if gripper_name == "pincer" else create("gripper", "inspire")
+    with World(shapes["Box"]([0.04, 0.04, 0.05]), gripper, arm=True) as w:
+        got = []
+        real = world_module.p.resetBasePositionAndOrientation
+
+        def spy(body, pos, orn, **kw):
+            got.append((pos, orn))
+            return real(body, pos, orn, **kw)
+
+        monkeypatch.setattr(world_module.p, "resetBasePositionAndOrientation", spy)
+        rng = np.random.default_rng(4)
+        lo, hi = w.arm.lower, w.arm.upper
+        for q in rng.uniform(lo, hi, size=(2000, len(lo))):
+            w.set_arm(q)
+            T = w.arm.tool0_pose() @ w.arm_flange @ gripper.mount()
+            com = T @ w._hand_inertial
+            pos, orn = got.pop()
+            assert _bits(pos) == _bits(com[:3, 3])
+            assert _bits(orn) == _bits(matrix_to_quat(com[:3, :3]))
+            assert _bits(w.hand_base) == _bits(T)
+            np.testing.assert_array_equal(w.arm_q, q)
