@@ -368,26 +368,34 @@ def test_shipped_default_model_loads_and_completes():
     from tactilekit.testing import check_completer
 
     completer = create("completer", "spvd")
-    # The shipped sampler is the paper's, from pure noise: 6 DPM-Solver++(2M) steps on
-    # the quadratic grid, no guidance (docs/completion.md, "The default from noise").
-    assert completer.train_step > 1000 and completer.steps == 6
+    # The shipped sampler: the superquadric fit noised to t = 200, then the checkpoint's
+    # 10 DDIM steps as 4 of DPM-Solver++(2M) on the quadratic grid.
+    assert completer.train_step > 1000 and completer.steps == 4
     assert completer.solver == "dpm++2m" and completer.spacing == "quadratic"
-    assert completer.prior_name is None and completer.guidance == 1.0
+    assert completer.prior_name == "superquadric" and completer.prior_t == 200
     check_completer(completer, n_points=256)
 
 
-def test_the_earlier_prior_seeded_weights_still_ship_and_complete():
-    from tactilekit_plugins.completers.spvd.completer import DEFAULT_CHECKPOINT
+def test_spvd_noise_is_spvd_with_the_noise_start_weights():
+    from tactilekit_plugins.completers.spvd.completer import NOISE_CHECKPOINT
 
-    path = DEFAULT_CHECKPOINT.parent / "spvd-primitives.safetensors"
-    if not path.is_file():
-        pytest.skip("no shipped weights in this checkout")
+    if not NOISE_CHECKPOINT.is_file():
+        pytest.skip("no noise-start weights in this checkout")
+    from tactilekit.plugins import create
     from tactilekit.testing import check_completer
 
-    completer = SPVDCompleter(path)
-    # the superquadric fit noised to t = 200, then its 10 DDIM steps as 4 of DPM-Solver++
-    assert completer.steps == 4 and completer.solver == "dpm++2m"
-    assert completer.prior_name == "superquadric" and completer.prior_t == 200
+    completer = create("completer", "spvd-noise")
+    assert isinstance(completer, SPVDCompleter) and completer.name == "spvd-noise"
+    assert completer.checkpoint_path == NOISE_CHECKPOINT
+    # the paper's sampler, from pure noise: 6 DPM-Solver++(2M) steps, no guidance
+    assert completer.prior_name is None and completer.steps == 6
+    assert completer.solver == "dpm++2m" and completer.guidance == 1.0
+    # options as spvd's: another checkpoint, or the superquadric start
+    seeded = create("completer", "spvd-noise", sampler="prior")
+    assert seeded.prior_name == "superquadric"
+    with pytest.raises(InputError, match="own prior"):
+        create("completer", "spvd-noise", prior="spvd-noise")
+    check_completer(completer, n_points=256)
     check_completer(completer, n_points=256)
 
 

@@ -11,9 +11,15 @@ from typing import Any
 from tactilekit import hookimpl
 
 from .cli import tactilekit_register_commands
-from .completer import DEFAULT_CHECKPOINT, SPVDCompleter
+from .completer import DEFAULT_CHECKPOINT, NOISE_CHECKPOINT, SPVDCompleter, SPVDNoiseCompleter
 
-__all__ = ["DEFAULT_CHECKPOINT", "SPVDCompleter", "tactilekit_register_commands"]
+__all__ = [
+    "DEFAULT_CHECKPOINT",
+    "NOISE_CHECKPOINT",
+    "SPVDCompleter",
+    "SPVDNoiseCompleter",
+    "tactilekit_register_commands",
+]
 
 
 @hookimpl
@@ -22,4 +28,10 @@ def tactilekit_register_completers(register: Any) -> None:
         "spvd",
         SPVDCompleter,
         "Sparse point-voxel diffusion conditioned on contacts and normals (the paper's)",
+    )
+    register(
+        "spvd-noise",
+        SPVDNoiseCompleter,
+        "spvd with its noise-start weights: the paper's sampler from pure noise, better"
+        " beyond primitives",
     )

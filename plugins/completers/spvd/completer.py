@@ -7,7 +7,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -17,10 +17,13 @@ from tactilekit.types import Belief, TactileCloud
 
 from .preprocess import estimate_normals, normalization
 
-#: The shipped default weights: the long run's EMA, sampled from noise (the paper's
-#: sampler). ``weights/spvd-primitives.safetensors``, the earlier default seeded by the
-#: superquadric fit, ships beside them (docs/completion.md).
-DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-noise.safetensors"
+#: The shipped default weights, trained on simulated contacts on primitives and sampled
+#: from the superquadric fit (SDEdit): the best in the exploration loop on primitives.
+DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-primitives.safetensors"
+#: The noise-start weights of the ``spvd-noise`` completer: the long run's EMA, sampled
+#: the paper's way from pure noise; better on shapes beyond primitives
+#: (docs/completion.md, "The noise-start completer").
+NOISE_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-noise.safetensors"
 #: DDIM steps when neither the caller nor the checkpoint says (see docs/completion.md).
 DEFAULT_STEPS = 10
 #: DPM-Solver++(2M) steps per DDIM step of the same quality (measured, docs/completion.md).
@@ -74,8 +77,9 @@ class SPVDCompleter(Completer):
     Parameters
     ----------
     checkpoint : str or Path, optional
-        A ``.safetensors`` checkpoint written by ``train``; None uses the shipped
-        ``weights/spvd-noise.safetensors`` (:data:`DEFAULT_CHECKPOINT`).
+        A ``.safetensors`` checkpoint written by ``train``; None uses the completer's
+        shipped weights (:attr:`default_checkpoint`: ``weights/spvd-primitives`` for
+        ``spvd``, ``weights/spvd-noise`` for ``spvd-noise``).
     steps : int, optional
         Denoising steps (network calls); defaults to the checkpoint's recommendation,
         else 10. A checkpoint that names no solver recommends DDIM steps: DPM-Solver++
@@ -123,6 +127,8 @@ class SPVDCompleter(Completer):
     """
 
     name = "spvd"
+    #: The weights used when no checkpoint is given.
+    default_checkpoint: ClassVar[Path] = DEFAULT_CHECKPOINT
 
     def __init__(
         self,
@@ -145,12 +151,12 @@ class SPVDCompleter(Completer):
         from .diffusion import SOLVERS, SPACINGS, Schedule
 
         if checkpoint is None:
-            if not DEFAULT_CHECKPOINT.is_file():
+            if not self.default_checkpoint.is_file():
                 raise CheckpointError(
-                    f"the shipped SPVD weights ({DEFAULT_CHECKPOINT}) are not there yet:"
-                    " train a model with `tactilekit train` and pass checkpoint=PATH"
+                    f"the shipped SPVD weights ({self.default_checkpoint}) are not there"
+                    " yet: train a model with `tactilekit train` and pass checkpoint=PATH"
                 )
-            checkpoint = DEFAULT_CHECKPOINT
+            checkpoint = self.default_checkpoint
         if device is None:
             device = "cuda" if torch.cuda.is_available() else "cpu"
         try:
@@ -193,8 +199,8 @@ class SPVDCompleter(Completer):
         self.prior_t = int(t_prior)
         self.prior: Completer | None = None
         if self.prior_name is not None:
-            if self.prior_name == self.name:
-                raise InputError("spvd cannot be its own prior")
+            if self.prior_name in ("spvd", "spvd-noise", self.name):
+                raise InputError(f"{self.name} cannot have spvd as its own prior")
             from tactilekit.plugins import create
 
             self.prior = create("completer", self.prior_name)
@@ -351,3 +357,17 @@ class SPVDCompleter(Completer):
             samples=samples if n_samples > 1 else None,
             info=info,
         )
+
+
+class SPVDNoiseCompleter(SPVDCompleter):
+    """``spvd`` with the noise-start weights (:data:`NOISE_CHECKPOINT`) by default.
+
+    The same model and options; its shipped weights sample the paper's way, from pure
+    noise (6 DPM-Solver++ steps, no prior), and are better than ``spvd``'s
+    superquadric-seeded default on shapes beyond primitives (held-out models 8.2 against
+    11.0 mm) and worse inside the exploration loop on the benchmark's primitives
+    (docs/completion.md).
+    """
+
+    name = "spvd-noise"
+    default_checkpoint: ClassVar[Path] = NOISE_CHECKPOINT
