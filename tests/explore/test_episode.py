@@ -132,19 +132,28 @@ def _cloud(points: np.ndarray, normals: np.ndarray):
     )
 
 
-def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
+def _sphere_explorer(n: int, radius: float, axis: int, above: float):
+    """A floating-hand explorer, a spherical belief of ``n`` points and the contacts on
+    its cap where coordinate ``axis`` of the unit normal exceeds ``above``."""
     from types import SimpleNamespace
 
     from tactilekit.explore.episode import Explorer
 
     rng = np.random.default_rng(0)
-    u = rng.normal(size=(2000, 3))
+    u = rng.normal(size=(n, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
-    belief = Belief(0.03 * u, u)
-    cloud = _cloud(0.03 * u[u[:, 0] > 0.5], u[u[:, 0] > 0.5])
+    cap = u[:, axis] > above
     cfg = ExploreConfig()
-    floating = SimpleNamespace(arm=None)
-    ex = Explorer(floating, None, None, {}, "palm-rolling", cfg, np.random.default_rng(1))
+    ex = Explorer(
+        SimpleNamespace(arm=None), None, None, {}, "palm-rolling", cfg, np.random.default_rng(1)
+    )
+    return Belief(radius * u, u), _cloud(radius * u[cap], u[cap]), cfg, ex
+
+
+def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
+    from types import SimpleNamespace
+
+    belief, cloud, cfg, ex = _sphere_explorer(2000, 0.03, 0, 0.5)
 
     def target(decision):
         return decision.pose[:3, 3] + cfg.candidates.standoff * decision.pose[:3, 2]
@@ -163,17 +172,7 @@ def test_a_missed_target_takes_the_gain_away_from_its_neighbourhood():
 def test_an_approach_that_touched_nothing_rules_out_the_line_it_swept():
     from types import SimpleNamespace
 
-    from tactilekit.explore.episode import Explorer
-
-    rng = np.random.default_rng(0)
-    u = rng.normal(size=(4000, 3))
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    belief = Belief(0.04 * u, u)
-    cloud = _cloud(0.04 * u[u[:, 2] > 0.6], u[u[:, 2] > 0.6])
-    cfg = ExploreConfig()
-    ex = Explorer(
-        SimpleNamespace(arm=None), None, None, {}, "palm-rolling", cfg, np.random.default_rng(1)
-    )
+    belief, cloud, cfg, ex = _sphere_explorer(4000, 0.04, 2, 0.6)
     # an approach from 10 cm out on +x, along -x, right through the belief's centre
     pose = np.eye(4)
     pose[:3, :3] = [[0, 0, -1], [0, 1, 0], [1, 0, 0]]
