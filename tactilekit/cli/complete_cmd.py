@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 from pathlib import Path
 
@@ -87,7 +88,7 @@ def complete(
     from ..plugins import create, get_registry
 
     # Everything the user gave is checked before the model loads or runs.
-    get_registry().get("completer", completer)
+    entry = get_registry().get("completer", completer)
     sampling = {
         k: v
         for k, v in dict(
@@ -99,7 +100,9 @@ def complete(
         ).items()
         if v is not None
     }
-    if sampling and completer != "spvd":
+    # spvd's options, for any completer that takes them (spvd, spvd-noise, a plugin's)
+    taken = set(inspect.signature(entry.factory).parameters)
+    if sampling and not set(sampling) <= taken:
         flags = ", ".join("--" + k.replace("_", "-") for k in sampling)
         raise InputError(f"{flags}: sampler options of the spvd completer, not of {completer!r}")
     if sampler is not None and sampler not in ("noise", "prior"):

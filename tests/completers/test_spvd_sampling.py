@@ -235,6 +235,19 @@ def test_cli_exposes_the_sampler_and_writes_normals(cloud_file, tmp_path):
     assert data["prior"] == "superquadric" and data["contact_sigma"] == 0.0
 
 
+def test_cli_takes_the_sampler_options_for_spvd_noise_too(cloud_file, tmp_path):
+    from tactilekit_plugins.completers.spvd.completer import NOISE_CHECKPOINT
+
+    if not NOISE_CHECKPOINT.is_file():
+        pytest.skip("no noise-start weights in this checkout")
+    out = tmp_path / "out.ply"
+    args = ["complete", cloud_file, "-o", out, "--points", 128, "--json", "-c", "spvd-noise"]
+    res = run(*args, "--steps", 2)
+    assert res.exit_code == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert data["completer"] == "spvd-noise" and data["prior"] is None and data["steps"] == 2
+
+
 def test_cli_baseline_output_has_normals_too(cloud_file, tmp_path):
     res = run("complete", cloud_file, "-o", tmp_path / "o.npz", "-c", "gpis", "--points", 64)
     assert res.exit_code == 0, res.stderr
