@@ -26,6 +26,7 @@ hand's fingers) up.
 from __future__ import annotations
 
 import inspect
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,10 +45,12 @@ __all__ = [
     "matrix_to_rpy",
     "pose_from_quat",
     "quat_to_matrix",
+    "quat_to_rows",
     "random_rotations",
     "rotation_about",
     "rotation_log",
     "rotvec_to_matrix",
+    "rows_to_quat",
     "rpy_to_matrix",
     "transform_points",
 ]
@@ -281,3 +284,58 @@ def facing_frame(
     R = np.stack([x, np.cross(z, x), z], axis=-1)
     T = make_pose(R, p2 - float(standoff) * z)
     return T[0] if single else T
+
+
+def quat_to_rows(quat: tuple[float, ...] | list[float]) -> list[list[float]]:
+    """The rotation (3 rows) of the (x, y, z, w) quaternion ``quat``: the same operations,
+    in the same order, as scipy's ``Rotation.from_quat(quat).as_matrix()`` (normalise,
+    then the product formula), so the same floats; on Python floats, which for one
+    rotation is over 10x cheaper than the scipy call (issue 14: the arm's tool flange
+    pose is read once per state a planner checks)."""
+    x, y, z, w = quat
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not norm > 0:  # scipy's error (NaN joints give a NaN quaternion)
+        raise ValueError("Found zero norm quaternions in `quat`.")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return [
+        [x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
+        [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
+        [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2],
+    ]
+
+
+def rows_to_quat(m: list[list[float]]) -> list[float]:
+    """The (x, y, z, w) quaternion, w >= 0, of the rotation in the first 3 rows and
+    columns of ``m``: the same operations, in the same order, as
+    :func:`tactilekit.transforms.matrix_to_quat` (scipy's ``from_matrix``: the largest of
+    the diagonal and the trace picks the formula, then normalise; then the sign), so the
+    same floats, for a fraction of its cost."""
+    m00, m01, m02 = m[0][0], m[0][1], m[0][2]
+    m10, m11, m12 = m[1][0], m[1][1], m[1][2]
+    m20, m21, m22 = m[2][0], m[2][1], m[2][2]
+    trace = m00 + m11 + m22
+    # scipy's argmax: the first of the largest
+    choice, best = 0, m00
+    if m11 > best:
+        choice, best = 1, m11
+    if m22 > best:
+        choice, best = 2, m22
+    if trace > best:
+        choice = 3
+    if choice == 3:
+        q = [m21 - m12, m02 - m20, m10 - m01, 1 + trace]
+    else:
+        i = choice
+        j = (i + 1) % 3
+        k = (j + 1) % 3
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[i] = 1 - trace + 2 * m[i][i]
+        q[j] = m[j][i] + m[i][j]
+        q[k] = m[k][i] + m[i][k]
+        q[3] = m[k][j] - m[j][k]
+    x, y, z, w = q
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return [-x, -y, -z, -w] if w < 0 else [x, y, z, w]

@@ -15,7 +15,7 @@ import numpy as np
 from ..arms import ArmSpec, UR5e
 from ..errors import InputError
 from ..kinematics import arm_limits
-from ..transforms import pose_from_quat
+from ..transforms import quat_to_rows
 from ._pb import p, quiet_stdout
 
 #: The UR5e's links with collision geometry, pybullet indices (flange and tool0 have none).
@@ -169,7 +169,10 @@ class ArmBody:
         s = p.getLinkState(
             self.id, self.tool0, computeForwardKinematics=1, physicsClientId=self.client
         )
-        return pose_from_quat(np.array(s[4]), np.array(s[5]))
+        # quat_to_rows: scipy's floats without scipy's per-call cost (once per state a
+        # planner checks)
+        (x, y, z), rows = s[4], quat_to_rows(s[5])
+        return np.array([[*rows[0], x], [*rows[1], y], [*rows[2], z], [0.0, 0.0, 0.0, 1.0]])
 
     def jacobian(self) -> np.ndarray:
         """(6, j) float64 geometric Jacobian of the tool flange at the current joints,

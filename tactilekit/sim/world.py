@@ -19,7 +19,6 @@ the UR5e by default; the arm's spec also says where the object and the table go)
 
 from __future__ import annotations
 
-import math
 import tempfile
 import warnings
 from collections.abc import Mapping
@@ -31,7 +30,7 @@ import numpy as np
 from .. import arms as _arms
 from ..errors import ExecutionError, InputError
 from ..interfaces import Gripper
-from ..transforms import pose_from_quat
+from ..transforms import pose_from_quat, rows_to_quat
 from ._pb import p, quiet_stdout
 from .objects import object_body, place, primitive_of  # noqa: F401  (old import path)
 
@@ -90,61 +89,6 @@ def load_gripper(gripper: Gripper, client: int, directory: str | Path) -> int:
     for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
         p.changeDynamics(body, link, collisionMargin=0.0, physicsClientId=client)
     return body
-
-
-def _quat_to_rows(quat: tuple[float, ...] | list[float]) -> list[list[float]]:
-    """The rotation (3 rows) of the (x, y, z, w) quaternion ``quat``: the same operations,
-    in the same order, as scipy's ``Rotation.from_quat(quat).as_matrix()`` (normalise,
-    then the product formula), so the same floats; on Python floats, which for one
-    rotation is over 10x cheaper than the scipy call (issue 14: :meth:`World.set_arm`
-    runs once per state a planner checks)."""
-    x, y, z, w = quat
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if not norm > 0:  # scipy's error (NaN joints give a NaN quaternion)
-        raise ValueError("Found zero norm quaternions in `quat`.")
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
-    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
-    return [
-        [x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
-        [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
-        [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2],
-    ]
-
-
-def _rows_to_quat(m: list[list[float]]) -> list[float]:
-    """The (x, y, z, w) quaternion, w >= 0, of the rotation in the first 3 rows and
-    columns of ``m``: the same operations, in the same order, as
-    :func:`tactilekit.transforms.matrix_to_quat` (scipy's ``from_matrix``: the largest of
-    the diagonal and the trace picks the formula, then normalise; then the sign), so the
-    same floats, for a fraction of its cost."""
-    m00, m01, m02 = m[0][0], m[0][1], m[0][2]
-    m10, m11, m12 = m[1][0], m[1][1], m[1][2]
-    m20, m21, m22 = m[2][0], m[2][1], m[2][2]
-    trace = m00 + m11 + m22
-    # scipy's argmax: the first of the largest
-    choice, best = 0, m00
-    if m11 > best:
-        choice, best = 1, m11
-    if m22 > best:
-        choice, best = 2, m22
-    if trace > best:
-        choice = 3
-    if choice == 3:
-        q = [m21 - m12, m02 - m20, m10 - m01, 1 + trace]
-    else:
-        i = choice
-        j = (i + 1) % 3
-        k = (j + 1) % 3
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[i] = 1 - trace + 2 * m[i][i]
-        q[j] = m[j][i] + m[i][j]
-        q[k] = m[k][i] + m[i][k]
-        q[3] = m[k][j] - m[j][k]
-    x, y, z, w = q
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return [-x, -y, -z, -w] if w < 0 else [x, y, z, w]
 
 
 def _moved(old: str, new: str) -> None:
@@ -341,12 +285,12 @@ class World:
     def _place_hand(self, T: np.ndarray) -> None:
         """:meth:`set_hand_base` of a (4, 4) float64 ``T`` this world may keep."""
         com = (T @ self._hand_inertial).tolist()
-        # pybullet gets the floats matrix_to_quat gave it (_rows_to_quat: the same
+        # pybullet gets the floats matrix_to_quat gave it (rows_to_quat: the same
         # operations), without scipy's per-call cost
         p.resetBasePositionAndOrientation(
             self.hand_id,
             [com[0][3], com[1][3], com[2][3]],
-            _rows_to_quat(com),
+            rows_to_quat(com),
             physicsClientId=self.client,
         )
         self.hand_base = T
@@ -400,17 +344,9 @@ class World:
         """Set the arm joints ``q : (j,)`` rad and carry the gripper along (arm mode)."""
         if self.arm is None:
             raise InputError("this world has a floating gripper, no arm")
-        arm = self.arm
-        arm.set_q(q)
-        # arm.tool0_pose() without its scipy call: the same pose, float for float
-        # (_quat_to_rows), and the mount cached; the planner's exact check runs this once
-        # per state and once more per call (issue 14)
-        s = p.getLinkState(
-            arm.id, arm.tool0, computeForwardKinematics=1, physicsClientId=self.client
-        )
-        (x, y, z), rows = s[4], _quat_to_rows(s[5])
-        tool0 = np.array([[*rows[0], x], [*rows[1], y], [*rows[2], z], [0.0, 0.0, 0.0, 1.0]])
-        self._place_hand(tool0 @ self._flange @ self._mount)
+        self.arm.set_q(q)
+        # the mount cached: the planner's exact check runs this once per state (issue 14)
+        self._place_hand(self.arm.tool0_pose() @ self._flange @ self._mount)
 
     @property
     def arm_flange(self) -> np.ndarray:

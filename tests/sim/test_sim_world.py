@@ -214,13 +214,14 @@ def test_world_rotation_helpers_give_scipys_floats_bit_for_bit():
     # set_arm's plain-float conversions stand in for transforms' scipy ones: pybullet
     # must get the very same floats (every branch of the matrix -> quaternion formula:
     # random rotations, half turns about each axis, near-identities)
-    from tactilekit.sim.world import _quat_to_rows, _rows_to_quat
     from tactilekit.transforms import (
         axis_angle,
         matrix_to_quat,
         quat_to_matrix,
         random_rotations,
     )
+    from tactilekit.transforms import quat_to_rows as _quat_to_rows
+    from tactilekit.transforms import rows_to_quat as _rows_to_quat
 
     rng = np.random.default_rng(3)
     Rs = list(random_rotations(rng, 20000))
@@ -247,7 +248,7 @@ def test_set_arm_gives_pybullet_the_poses_of_the_scipy_path(
     # tool0_pose() @ flange @ mount() @ inertial path through scipy, float for float
     from tactilekit.plugins import create
     from tactilekit.sim import world as world_module
-    from tactilekit.transforms import matrix_to_quat
+    from tactilekit.transforms import matrix_to_quat, pose_from_quat
 
     gripper = pincer if gripper_name == "pincer" else create("gripper", "inspire")
     with World(shapes["Box"]([0.04, 0.04, 0.05]), gripper, arm=True) as w:
@@ -263,7 +264,13 @@ def test_set_arm_gives_pybullet_the_poses_of_the_scipy_path(
         lo, hi = w.arm.lower, w.arm.upper
         for q in rng.uniform(lo, hi, size=(2000, len(lo))):
             w.set_arm(q)
-            T = w.arm.tool0_pose() @ w.arm_flange @ gripper.mount()
+            # tool0 through scipy (tool0_pose itself now takes quat_to_rows)
+            s = world_module.p.getLinkState(
+                w.arm.id, w.arm.tool0, computeForwardKinematics=1, physicsClientId=w.client
+            )
+            tool0 = pose_from_quat(np.array(s[4]), np.array(s[5]))
+            assert _bits(w.arm.tool0_pose()) == _bits(tool0)
+            T = tool0 @ w.arm_flange @ gripper.mount()
             com = T @ w._hand_inertial
             pos, orn = got.pop()
             assert _bits(pos) == _bits(com[:3, 3])
