@@ -38,18 +38,26 @@ def _inside_outside(local: np.ndarray, a: np.ndarray, e1: float, e2: float) -> n
     return ((x ** (2 / e2) + y ** (2 / e2)) ** (e2 / e1) + z ** (2 / e1)).clip(1e-12)
 
 
+def _gradient(local: np.ndarray, a: np.ndarray, e1: float, e2: float) -> np.ndarray:
+    """(n, 3) float64: the inside-outside function's gradient in the local frame, up to a
+    positive factor per point (only its direction is used)."""
+    q = np.abs(local) / a + 1e-12
+    xy = q[:, :2] ** (2 / e2)
+    g = (xy[:, 0] + xy[:, 1]).clip(1e-12) ** (e2 / e1 - 1.0)
+    out = np.empty_like(local)
+    out[:, :2] = g[:, None] * q[:, :2] ** (2 / e2 - 1.0) / a[:2]
+    out[:, 2] = q[:, 2] ** (2 / e1 - 1.0) / a[2]
+    return out * np.sign(local)
+
+
 def _residuals(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) -> np.ndarray:
     a, e1, e2, R, t = _unpack(theta)
     local = (pts - t) @ R
     F = _inside_outside(local, a, e1, e2)
     radial = np.linalg.norm(local, axis=1) * (1.0 - F ** (-e1 / 2))
-    # Normal term: the inside-outside gradient (numerically, cheap enough) vs the contact.
-    h = 1e-4
-    grad = np.stack(
-        [(_inside_outside(local + h * np.eye(3)[k], a, e1, e2) - F) / h for k in range(3)],
-        axis=1,
-    )
-    grad = (grad @ R.T) / (np.linalg.norm(grad, axis=1, keepdims=True) + 1e-12)
+    # Normal term: the inside-outside function's gradient against the contact normal.
+    grad = _gradient(local, a, e1, e2) @ R.T
+    grad /= np.linalg.norm(grad, axis=1, keepdims=True) + 1e-300
     normal = 0.01 * (1.0 - np.sum(grad * nrm, axis=1))
     # Priors towards an ellipsoid of the first-guess radius: a one-sided patch leaves
     # the far extents unconstrained. Weighted by sqrt(n) so that a scale off by a factor
@@ -66,8 +74,18 @@ def fit_superquadric(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
     lo = np.r_[np.log([A_MIN] * 3), E_MIN, E_MIN, -np.pi * np.ones(3), centre - 0.5]
     hi = np.r_[np.log([A_MAX] * 3), E_MAX, E_MAX, np.pi * np.ones(3), centre + 0.5]
     theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
+    # Scaled by the Jacobian and stopped at a relative cost change of 1e-4: the fit's
+    # valleys are long and flat (a one-sided patch), and the default tolerances ran
+    # every such fit to its evaluation limit for changes far below the contacts' noise.
     res = least_squares(
-        _residuals, theta0, bounds=(lo, hi), args=(points, normals, r0), max_nfev=200
+        _residuals,
+        theta0,
+        bounds=(lo, hi),
+        args=(points, normals, r0),
+        max_nfev=200,
+        x_scale="jac",
+        ftol=1e-4,
+        xtol=1e-4,
     )
     return res.x
 

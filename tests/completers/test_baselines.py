@@ -46,6 +46,39 @@ def test_superquadric_recovers_an_ellipsoid():
     np.testing.assert_allclose(belief.info["centre_m"], CENTRE, atol=2e-3)
 
 
+def _noisy_face(rng, n=800, half=0.025, tilt_deg=2.0):
+    """One 5 cm face of a 6 cm cube (centred at CENTRE, face at y = -0.03), contacts
+    with 0.5 mm of noise and normals tilted by a few degrees, all leaning the same way
+    across the face (estimated normals' bias): what one grazing strip gives."""
+    xz = rng.uniform(-half, half, size=(n, 2))
+    pts = CENTRE + np.c_[xz[:, 0], np.full(n, -0.03), xz[:, 1]] + rng.normal(0, 5e-4, (n, 3))
+    lean = np.deg2rad(tilt_deg) * xz / half  # normals fan out like a 1 m sphere's
+    nrm = np.c_[np.sin(lean[:, 0]), -np.ones(n), np.sin(lean[:, 1])]
+    return pts, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def test_a_flat_face_is_not_read_as_a_far_centre():
+    from plugins.completers._common import centre_from_normals
+
+    pts, nrm = _noisy_face(np.random.default_rng(4))
+    centre, radius = centre_from_normals(pts, nrm)
+    # The normals' few degrees of fan would put the centre about 1 m behind; the guess
+    # stays a few cm behind the face, within the cube.
+    assert -0.03 < centre[1] - CENTRE[1] < 0.01
+    assert radius < 0.045
+
+
+def test_superquadric_of_a_flat_face_stays_near_the_face():
+    pts, nrm = _noisy_face(np.random.default_rng(5))
+    belief = create("completer", "superquadric").complete(
+        cloud_of(pts, nrm), 1024, rng=np.random.default_rng(0)
+    )
+    # The face's own extent (2.5 cm half-width) is kept, and the untouched depth is not
+    # blown up to twice the cube (session 7: 6-7 cm scales, 30 mm Chamfer).
+    assert max(belief.info["scales_m"]) < 0.05
+    assert np.abs(belief.points[:, 1] - CENTRE[1]).max() < 0.08
+
+
 def test_gpis_is_less_certain_far_from_contacts():
     cloud = sphere_patch_cloud(np.random.default_rng(3), n=400, cap=0.7)
     belief = create("completer", "gpis").complete(
