@@ -38,6 +38,10 @@ UR5E_LOWER = np.array(UR5e.lower)
 UR5E_UPPER = -UR5E_LOWER
 #: A comfortable configuration with tool0 in front of the robot, pointing down, rad.
 UR5E_HOME = np.array(UR5e.home)
+#: The damping (lambda^2 added to J J^T) of the float32 IK's second try after its
+#: default 1e-9 met a singular matrix: about float32's resolution of the matrix's
+#: entries (order 1), so the solve holds at any configuration.
+SINGULAR_RETRY_DAMPING = 1e-6
 
 
 def ur5e_urdf_path() -> str:
@@ -442,18 +446,32 @@ class ArmKinematics:
         """pytorch-kinematics' batched IK from ``starts`` (k, R, j): solutions, converged,
         errors, each per start."""
         lim = torch.as_tensor(np.stack([self.lower, self.upper], 1), dtype=torch.float32)
-        solver = pk.PseudoInverseIK(
-            self._c32,
-            retry_configs=torch.as_tensor(starts[0], dtype=torch.float32),
-            joint_limits=lim,
-            max_iterations=max_iterations,
-            early_stopping_any_converged=early_stop,
-        )
-        # per-target starts: pk reshapes any (k * R * j)-element tensor itself, but only
-        # accepts (R, j) in its constructor
-        solver.initial_config = torch.as_tensor(starts, dtype=torch.float32)
-        with torch.no_grad():
-            sol = solver.solve(pk.Transform3d(matrix=torch.as_tensor(T, dtype=torch.float32)))
+        target = pk.Transform3d(matrix=torch.as_tensor(T, dtype=torch.float32))
+
+        def solve(regularization: float | None):
+            extra = {} if regularization is None else {"regularlization": regularization}
+            solver = pk.PseudoInverseIK(
+                self._c32,
+                retry_configs=torch.as_tensor(starts[0], dtype=torch.float32),
+                joint_limits=lim,
+                max_iterations=max_iterations,
+                early_stopping_any_converged=early_stop,
+                **extra,  # pytorch-kinematics spells it so
+            )
+            # per-target starts: pk reshapes any (k * R * j)-element tensor itself, but
+            # only accepts (R, j) in its constructor
+            solver.initial_config = torch.as_tensor(starts, dtype=torch.float32)
+            with torch.no_grad():
+                return solver.solve(target)
+
+        try:
+            sol = solve(None)
+        except torch.linalg.LinAlgError:
+            # An iterate that sits on a singularity with its error already near zero makes
+            # J J^T + 1e-9 I (pk's default) singular in float32, and the whole batch
+            # fails. Only then solve again with damping float32 can hold, so every batch
+            # that solved keeps its answers bit for bit.
+            sol = solve(SINGULAR_RETRY_DAMPING)
         cand = sol.solutions.numpy().astype(np.float64)  # (k, R, j)
         conv = sol.converged.numpy()
         err = (sol.err_pos + sol.err_rot).numpy()

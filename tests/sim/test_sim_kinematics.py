@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -95,6 +97,18 @@ def test_ik_says_not_ok_for_a_pose_3_m_away(kin):
     assert kin.within_limits(q).all()
     _q2, ok2 = kin.ik(T[None], seed=UR5E_HOME)
     assert not ok2[0]
+
+
+def test_ik_survives_an_iterate_on_a_singularity(kin):
+    # Two targets and their starts from a benchmark decision (box-big, palm-rolling,
+    # ideal sensing, trial 0): one start converges onto a singular configuration with
+    # zero error while the other target still iterates, and pk's float32 solve of
+    # J J^T + 1e-9 I raised for the whole batch, failing the trial.
+    data = np.load(Path(__file__).parent / "data" / "ik_singular_batch.npz")
+    cand, conv, _ = kin._solve_starts(data["T"], data["starts"], 50)
+    assert cand.shape == data["starts"].shape
+    assert conv.any(axis=1).all()
+    assert np.isfinite(cand).all()
 
 
 def test_ik_rejects_bad_shapes(kin):
