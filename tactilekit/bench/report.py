@@ -1109,6 +1109,20 @@ def _experiment_key(r: dict[str, Any]) -> tuple[str, tuple[Any, ...]]:
     )
 
 
+def _failed_experiment(
+    r: dict[str, Any], groups: dict[tuple[str, tuple[Any, ...]], list[dict[str, Any]]]
+) -> tuple[str, tuple[Any, ...]]:
+    """The experiment a failed result belongs to. A trial that failed before its episode
+    wrote a config has no interaction cap or arm setting of its own: it joins the one
+    experiment of finished results that it matches on everything else it records."""
+    key = _experiment_key(r)
+    if isinstance(r.get("config"), dict):
+        return key
+    known = [i for i, f in enumerate(EXPERIMENT_FIELDS) if f not in ("max_interactions", "arm")]
+    like = [k for k in groups if k[0] == key[0] and all(k[1][i] == key[1][i] for i in known)]
+    return like[0] if len(like) == 1 else key
+
+
 @dataclass
 class Experiment:
     """The results of one sensor model and one setting of :data:`EXPERIMENT_FIELDS`."""
@@ -1132,12 +1146,25 @@ def split_experiments(results: list[dict[str, Any]]) -> list[Experiment]:
 
     Within one, a trial (:func:`~tactilekit.bench.store.trial_identity`) counts once:
     a second finished result of it (a store concatenated from two copies) is counted
-    in ``duplicates`` and left out. Failed results are counted, not analysed.
+    in ``duplicates`` and left out. Failed results are counted, not analysed, unless a
+    resumed run finished the same trial (then the failure is left out); one that failed
+    before writing its config joins the experiment it otherwise matches.
     """
+    results = [
+        r
+        for r in results
+        if isinstance(r.get("trial"), dict) and "object" in r["trial"] and "mode" in r["trial"]
+    ]
+    # A failed trial that a resumed run then finished is superseded, not a failure.
+    finished = {trial_identity(r) for r in results if r.get("status") == "ok"}
+    results = [r for r in results if r.get("status") == "ok" or trial_identity(r) not in finished]
     groups: dict[tuple[str, tuple[Any, ...]], list[dict[str, Any]]] = {}
     for r in results:
-        if isinstance(r.get("trial"), dict) and "object" in r["trial"] and "mode" in r["trial"]:
+        if r.get("status") == "ok":
             groups.setdefault(_experiment_key(r), []).append(r)
+    for r in results:
+        if r.get("status") != "ok":
+            groups.setdefault(_failed_experiment(r, groups), []).append(r)
     names: dict[str, set[str]] = defaultdict(set)
     for sid, _ in groups:
         names[str(sensor_of_id(sid).get("name", "?"))].add(sid)

@@ -287,12 +287,35 @@ def test_report_reads_gzip_and_gives_the_same_numbers(tmp_path):
     assert gz["experiments"][0]["means"] == plain["experiments"][0]["means"]
 
 
+def _failed_before_config(rec):
+    """``rec`` as the runner writes a trial that raised before its episode ran."""
+    out = {k: v for k, v in rec.items() if k in ("schema_version", "key", "trial", "seed")}
+    out.update(sensor_model=rec["sensor_model"], robot_arm="ur5e", status="failed")
+    return {**out, "error": "LinAlgError: singular"}
+
+
 def test_duplicates_and_failed_lines_are_counted_not_pooled(tmp_path):
     recs = design(seeds=(0,))
-    failed = {**recs[0], "status": "failed", "error": "planner exploded"}
+    failed = {**recs[0], "seed": -1, "status": "failed", "error": "planner exploded"}
     path = write(tmp_path / "r.jsonl", [*recs, recs[0], failed])
     (exp,) = report(path, tmp_path / "rep")["experiments"]
     assert exp["trials"] == 30 and exp["duplicates"] == 1 and exp["failed"] == 1
+
+
+def test_a_failure_that_a_resumed_run_finished_is_not_a_failure(tmp_path):
+    recs = design(seeds=(0,))
+    # the trial failed before writing its config, and the resumed run finished it
+    path = write(tmp_path / "r.jsonl", [_failed_before_config(recs[0]), *recs])
+    out = report(path, tmp_path / "rep")
+    (exp,) = out["experiments"]
+    assert exp["trials"] == 30 and exp["failed"] == 0 and out["failed"] == 0
+
+
+def test_a_failure_without_config_joins_its_experiment(tmp_path):
+    recs = design(seeds=(0,))
+    path = write(tmp_path / "r.jsonl", [*recs[1:], _failed_before_config(recs[0])])
+    (exp,) = report(path, tmp_path / "rep")["experiments"]
+    assert exp["trials"] == 29 and exp["failed"] == 1
 
 
 def test_cli_report_on_bad_files_exits_2_with_one_line(tmp_path):
