@@ -58,7 +58,7 @@ def _noisy_face(rng, n=800, half=0.025, tilt_deg=2.0):
 
 
 def test_a_flat_face_is_not_read_as_a_far_centre():
-    from plugins.completers._common import centre_from_normals
+    from tactilekit_plugins.completers._common import centre_from_normals
 
     pts, nrm = _noisy_face(np.random.default_rng(4))
     centre, radius = centre_from_normals(pts, nrm)
