@@ -33,30 +33,30 @@ def _unpack(theta: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray, np
     return a, theta[3], theta[4], Rotation.from_rotvec(theta[5:8]).as_matrix(), theta[8:11]
 
 
-def _inside_outside(local: np.ndarray, a: np.ndarray, e1: float, e2: float) -> np.ndarray:
-    x, y, z = (np.abs(local) / a + 1e-12).T
-    return ((x ** (2 / e2) + y ** (2 / e2)) ** (e2 / e1) + z ** (2 / e1)).clip(1e-12)
-
-
-def _gradient(local: np.ndarray, a: np.ndarray, e1: float, e2: float) -> np.ndarray:
-    """(n, 3) float64: the inside-outside function's gradient in the local frame, up to a
-    positive factor per point (only its direction is used)."""
+def _inside_outside(
+    local: np.ndarray, a: np.ndarray, e1: float, e2: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inside-outside function F (n,) at ``local`` (n, 3), and its gradient (n, 3) in
+    the local frame up to a positive factor per point (only its direction is used),
+    computed from the same powers."""
     q = np.abs(local) / a + 1e-12
     xy = q[:, :2] ** (2 / e2)
-    g = (xy[:, 0] + xy[:, 1]).clip(1e-12) ** (e2 / e1 - 1.0)
-    out = np.empty_like(local)
-    out[:, :2] = g[:, None] * q[:, :2] ** (2 / e2 - 1.0) / a[:2]
-    out[:, 2] = q[:, 2] ** (2 / e1 - 1.0) / a[2]
-    return out * np.sign(local)
+    z = q[:, 2] ** (2 / e1)
+    s = xy[:, 0] + xy[:, 1]
+    F = (s ** (e2 / e1) + z).clip(1e-12)
+    grad = np.empty_like(local)
+    grad[:, :2] = (s.clip(1e-12) ** (e2 / e1 - 1.0))[:, None] * q[:, :2] ** (2 / e2 - 1.0) / a[:2]
+    grad[:, 2] = q[:, 2] ** (2 / e1 - 1.0) / a[2]
+    return F, grad * np.sign(local)
 
 
 def _residuals(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) -> np.ndarray:
     a, e1, e2, R, t = _unpack(theta)
     local = (pts - t) @ R
-    F = _inside_outside(local, a, e1, e2)
+    F, grad = _inside_outside(local, a, e1, e2)
     radial = np.linalg.norm(local, axis=1) * (1.0 - F ** (-e1 / 2))
     # Normal term: the inside-outside function's gradient against the contact normal.
-    grad = _gradient(local, a, e1, e2) @ R.T
+    grad = grad @ R.T
     grad /= np.linalg.norm(grad, axis=1, keepdims=True) + 1e-300
     normal = 0.01 * (1.0 - np.sum(grad * nrm, axis=1))
     # Priors towards an ellipsoid of the first-guess radius: a one-sided patch leaves
