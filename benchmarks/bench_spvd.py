@@ -103,8 +103,10 @@ def quality(completer: SPVDCompleter, steps: list[int], k: int, seed: int) -> di
     return out
 
 
-def shipped(repeats: int) -> dict:
-    """Median timings (s) of the shipped completer's samplers, interleaved."""
+def shipped(repeats: int, cloud_file: Path | None = None) -> dict:
+    """Median timings (s) of the shipped completer's samplers, interleaved, on
+    ``cloud_file`` (a PLY or NPZ contact cloud, e.g. an episode's contacts.ply) or the
+    first primitive test sample."""
     from tactilekit_plugins.completers.spvd.contacts import contact_distances
 
     from tactilekit.data import TactileDataset
@@ -116,7 +118,11 @@ def shipped(repeats: int) -> dict:
     }
     made = {k: SPVDCompleter(device="cpu", **kw) for k, kw in arms.items()}
     data = Path("data/primitives")
-    if data.is_dir():  # a real contact cloud; else a synthetic patch
+    if cloud_file is not None:
+        from tactilekit.cloud_io import read_cloud
+
+        cloud = read_cloud(cloud_file)
+    elif data.is_dir():  # a real contact cloud; else a synthetic patch
         cloud = TactileDataset(data, "test").sample(0)[0]
     else:
         cloud = sphere_patch_cloud(np.random.default_rng(0), n=400, cap=1.0)
@@ -156,12 +162,13 @@ def main() -> None:
     ap.add_argument("--solver", default=None, help="ddim or dpm++2m (default: the completer's)")
     ap.add_argument("--contact-sigma", type=float, default=None, help="0: no contact pull")
     ap.add_argument("--shipped", type=int, default=0, metavar="R", help="time the shipped sampler")
+    ap.add_argument("--cloud", type=Path, help="--shipped: time on this PLY/NPZ contact cloud")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.shipped:
-        res = shipped(args.shipped)
+        res = shipped(args.shipped, args.cloud)
         if args.json:
             print(json.dumps(res, indent=2))
             return

@@ -22,6 +22,8 @@ from ._common import centre_from_normals
 E_MIN, E_MAX = 0.1, 1.9
 A_MIN, A_MAX = 3e-3, 0.5
 MAX_FIT_POINTS = 400
+#: Weight of the normal residual against the radial one (m per unit of 1 - cos).
+NORMAL_WEIGHT = 0.01
 
 
 def _spow(x: np.ndarray, e: float) -> np.ndarray:
@@ -58,13 +60,108 @@ def _residuals(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) -
     # Normal term: the inside-outside function's gradient against the contact normal.
     grad = grad @ R.T
     grad /= np.linalg.norm(grad, axis=1, keepdims=True) + 1e-300
-    normal = 0.01 * (1.0 - np.sum(grad * nrm, axis=1))
+    normal = NORMAL_WEIGHT * (1.0 - np.sum(grad * nrm, axis=1))
+    return np.concatenate([radial, normal, _prior(theta, len(pts), r0)])
+
+
+def _prior(theta: np.ndarray, n: int, r0: float) -> np.ndarray:
     # Priors towards an ellipsoid of the first-guess radius: a one-sided patch leaves
     # the far extents unconstrained. Weighted by sqrt(n) so that a scale off by a factor
     # e costs as much as a 2 mm radial error at every contact.
-    w = np.sqrt(len(pts))
-    prior = [1e-3 * w * (e1 - 1.0), 1e-3 * w * (e2 - 1.0), *(2e-3 * w * np.log(a / r0))]
-    return np.concatenate([radial, normal, np.asarray(prior)])
+    w = np.sqrt(n)
+    return np.r_[1e-3 * w * (theta[3:5] - 1.0), 2e-3 * w * (theta[:3] - np.log(r0))]
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _rotation_derivatives(v: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """dR/dv_i (3, 3, 3) of the rotation matrix R (3, 3) of rotation vector v (3,)
+    (Gallego and Yezzi, "A compact formula for the derivative of a 3-D rotation in
+    exponential coordinates", 2015)."""
+    th2 = float(v @ v)
+    if th2 < 1e-16:  # the limit at the identity
+        return np.stack([_skew(e) @ R for e in np.eye(3)])
+    K = _skew(v)
+    cross = K @ (np.eye(3) - R)  # column i: v x (I - R) e_i
+    return np.stack([(v[i] * K + _skew(cross[:, i])) @ R / th2 for i in range(3)])
+
+
+def _jacobian(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) -> np.ndarray:
+    """The analytic Jacobian (2n + 5, 11) of :func:`_residuals`.
+
+    Each residual is first differentiated by the superquadric's own variables and the
+    contact's local coordinates (8 columns: log-scales, exponents, local x, y, z), then
+    chained through the local coordinates to the rotation and the translation. A
+    numerical Jacobian costs 11 more residual calls per step, most of the fit's time.
+    """
+    a, e1, e2, R, t = _unpack(theta)
+    d = pts - t
+    local = d @ R
+    n = len(pts)
+    sign = np.sign(local)
+    q = np.abs(local) / a + 1e-12
+    lq = np.log(q)
+    # d log q_j: by its log-scale (-1 but for the offset) and by its local coordinate.
+    dlq = np.zeros((n, 3, 8))
+    for j in range(3):
+        dlq[:, j, j] = -(q[:, j] - 1e-12) / q[:, j]
+        dlq[:, j, 5 + j] = sign[:, j] / (a[j] * q[:, j])
+    k = e2 / e1
+    xy = q[:, :2] ** (2 / e2)
+    z = q[:, 2] ** (2 / e1)
+    s = xy[:, 0] + xy[:, 1]
+    ls = np.log(s)
+    dlns = (2 / e2) * np.einsum("ni,nip->np", xy / s[:, None], dlq[:, :2])
+    dlns[:, 4] -= (2 / e2**2) * np.sum(xy * lq[:, :2], axis=1) / s
+    dk = np.zeros(8)
+    dk[3:5] = -e2 / e1**2, 1 / e1
+    dz = z[:, None] * (2 / e1) * dlq[:, 2]
+    dz[:, 3] -= z * lq[:, 2] * 2 / e1**2
+    sk = s**k
+    F = sk + z
+    dF = sk[:, None] * (k * dlns + ls[:, None] * dk) + dz
+    norm = np.linalg.norm(local, axis=1)
+    G = F ** (-e1 / 2)
+    dG = -G[:, None] * (e1 / 2) * dF / F[:, None]
+    dG[:, 3] -= G * 0.5 * np.log(F)
+    drad = -norm[:, None] * dG
+    drad[:, 5:] += (1 - G)[:, None] * local / norm[:, None]
+    # The normal term, through the log-derivatives of the unnormalised gradient g.
+    g = np.empty((n, 3))
+    g[:, :2] = (s ** (k - 1))[:, None] * q[:, :2] ** (2 / e2 - 1) / a[:2]
+    g[:, 2] = q[:, 2] ** (2 / e1 - 1) / a[2]
+    g *= sign
+    dlg = np.empty((n, 3, 8))
+    for j in range(2):
+        dlg[:, j] = (k - 1) * dlns + ls[:, None] * dk + (2 / e2 - 1) * dlq[:, j]
+        dlg[:, j, 4] -= lq[:, j] * 2 / e2**2
+        dlg[:, j, j] -= 1.0
+    dlg[:, 2] = (2 / e1 - 1) * dlq[:, 2]
+    dlg[:, 2, 3] -= lq[:, 2] * 2 / e1**2
+    dlg[:, 2, 2] -= 1.0
+    m = nrm @ R  # the contact normal in the local frame
+    gn = np.linalg.norm(g, axis=1)
+    gh = g / gn[:, None]
+    side = (m - gh * np.sum(gh * m, axis=1, keepdims=True)) * g / gn[:, None]
+    dnormal = -NORMAL_WEIGHT * np.einsum("ni,nip->np", side, dlg)
+    # Chain the local coordinates to rotation and translation; the normal term also
+    # turns with m.
+    dR = _rotation_derivatives(theta[5:8], R)
+    dl_rot = np.einsum("nj,mjk->nkm", d, dR)  # (n, 3 local, 3 rotvec)
+    dm_rot = np.einsum("nj,mjk->nkm", nrm, dR)
+    J = np.empty((2 * n + 5, 11))
+    for rows, dX in ((slice(0, n), drad), (slice(n, 2 * n), dnormal)):
+        J[rows, :5] = dX[:, :5]
+        J[rows, 5:8] = np.einsum("nk,nkm->nm", dX[:, 5:], dl_rot)
+        J[rows, 8:] = -dX[:, 5:] @ R.T
+    J[n : 2 * n, 5:8] -= NORMAL_WEIGHT * np.einsum("nk,nkm->nm", gh, dm_rot)
+    w = np.sqrt(n)
+    J[2 * n :] = 0.0
+    J[2 * n, 3] = J[2 * n + 1, 4] = 1e-3 * w
+    J[2 * n + 2 :, :3] = 2e-3 * w * np.eye(3)
+    return J
 
 
 def fit_superquadric(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -82,6 +179,7 @@ def fit_superquadric(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
         theta0,
         bounds=(lo, hi),
         args=(points, normals, r0),
+        jac=_jacobian,
         max_nfev=200,
         x_scale="jac",
         ftol=1e-4,

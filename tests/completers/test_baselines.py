@@ -115,3 +115,21 @@ def test_missing_normals_are_estimated():
     belief = create("completer", "superquadric").complete(bare, 512, rng=np.random.default_rng(0))
     r = np.linalg.norm(belief.points - CENTRE, axis=1)
     assert abs(r.mean() - 0.03) < 3e-3
+
+
+@pytest.mark.parametrize("rotvec", [[0.0, 0.0, 0.0], [0.3, -0.2, 0.4], [2.5, 1.0, -0.5]])
+def test_superquadric_jacobian_is_the_residuals_derivative(rotvec):
+    """The fit's analytic Jacobian against central differences of its residuals, at the
+    identity (a special case of the rotation's derivative) and away from it."""
+    from scipy.optimize._numdiff import approx_derivative
+    from tactilekit_plugins.completers import superquadric as sq
+
+    pts, nrm = _noisy_face(np.random.default_rng(6), n=60)
+    centre = CENTRE + np.array([0.001, 0.0, 0.002])
+    theta = np.r_[np.log([0.02, 0.03, 0.04]), 0.6, 1.4, rotvec, centre]
+    jac = sq._jacobian(theta, pts, nrm, 0.03)
+    num = approx_derivative(
+        lambda x: sq._residuals(x, pts, nrm, 0.03), theta, method="3-point", abs_step=1e-7
+    )
+    assert jac.shape == num.shape == (2 * len(pts) + 5, 11)
+    np.testing.assert_allclose(jac, num, rtol=1e-4, atol=1e-6 * np.abs(num).max())
