@@ -27,6 +27,8 @@ def main() -> None:
     ap.add_argument("--guidance", type=float, default=1.0)
     ap.add_argument("--prior", default="none", help="'none': from noise (the paper's sampler)")
     ap.add_argument("--prior-t", type=int, default=200)
+    ap.add_argument("--contact-sigma", type=float, help="the pull's falloff (default: 0.2)")
+    ap.add_argument("--contact-iterations", type=int, help="the pull's passes (default: 3)")
     args = ap.parse_args()
 
     from tactilekit_plugins.completers.spvd.checkpoint import load_checkpoint, save_checkpoint
@@ -43,6 +45,10 @@ def main() -> None:
     }
     if args.prior != "none":
         sampler["prior_t"] = args.prior_t
+    if args.contact_sigma is not None:
+        sampler["contact_sigma"] = args.contact_sigma
+    if args.contact_iterations is not None:
+        sampler["contact_iterations"] = args.contact_iterations
     save_checkpoint(
         args.dest, ck.model, lam=ck.lam, scale=ck.scale, step=ck.step, sampler=sampler, extra=extra
     )

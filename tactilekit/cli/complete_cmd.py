@@ -75,6 +75,14 @@ def complete(
         help="spvd: falloff of the pull that makes the surface pass through the contacts,"
         " in units of the contacts' RMS radius (0 = off; default 0.2).",
     ),
+    pool: int | None = typer.Option(
+        None,
+        "--pool",
+        min=1,
+        max=16,
+        help="spvd: pool the points of this many diffusion samples into each output"
+        " (covers where they disagree; costs as many samples; default 1).",
+    ),
 ) -> None:
     """Complete a sparse tactile cloud into a dense shape (normals estimated if missing).
 
@@ -97,6 +105,7 @@ def complete(
             guidance=guidance,
             solver=solver,
             contact_sigma=contact_sigma,
+            pool=pool,
         ).items()
         if v is not None
     }
@@ -109,10 +118,16 @@ def complete(
         raise InputError(f"--sampler {sampler}: use 'noise' or 'prior'")
     if solver is not None and solver not in ("ddim", "dpm++2m"):
         raise InputError(f"--solver {solver}: use 'dpm++2m' or 'ddim'")
-    if points * samples > MAX_POINTS * 8:
+    drawn = samples * (pool or 1)
+    if drawn > MAX_SAMPLES:
         raise InputError(
-            f"--points {points} x --samples {samples} is more than {MAX_POINTS * 8} points"
-            " in one batch; draw fewer samples or points"
+            f"--samples {samples} x --pool {pool} is {drawn} diffusion samples; at most"
+            f" {MAX_SAMPLES} in one batch"
+        )
+    if points * drawn > MAX_POINTS * 8:
+        raise InputError(
+            f"--points {points} x --samples {samples} x --pool {pool or 1} is more than"
+            f" {MAX_POINTS * 8} points in one batch; draw fewer samples or points"
         )
     if out.suffix.lower() not in CLOUD_SUFFIXES:
         raise InputError(f"--out {out}: unsupported point-cloud format; use .ply or .npz")
@@ -156,7 +171,7 @@ def complete(
         "time_s": belief.info["time_s"],
         **{
             k: belief.info[k]
-            for k in ("prior", "steps", "solver", "guidance", "contact_sigma")
+            for k in ("prior", "steps", "solver", "guidance", "contact_sigma", "pool")
             if k in belief.info
         },
         "out": str(out),

@@ -390,6 +390,9 @@ def test_spvd_noise_is_spvd_with_the_noise_start_weights():
     # the paper's sampler, from pure noise: 6 DPM-Solver++(2M) steps, no guidance
     assert completer.prior_name is None and completer.steps == 6
     assert completer.solver == "dpm++2m" and completer.guidance == 1.0
+    # and its wider pull onto the contacts (chosen on the validation splits)
+    assert (completer.contact_sigma, completer.contact_iterations) == (0.5, 10)
+    assert create("completer", "spvd").contact_iterations == 3
     # options as spvd's: another checkpoint, or the superquadric start
     seeded = create("completer", "spvd-noise", sampler="prior")
     assert seeded.prior_name == "superquadric"

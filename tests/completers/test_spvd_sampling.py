@@ -200,11 +200,50 @@ def test_sampler_options_reach_the_sampler(tiny_ckpt):
         (dict(sampler="prior", prior="none"), "needs a prior"),
         (dict(contact_sigma=-0.1), "contact_sigma"),
         (dict(contact_t=1000), "contact_t"),
+        (dict(contact_iterations=0), "contact_iterations"),
+        (dict(contact_iterations=1.5), "contact_iterations"),
+        (dict(pool=0), "pool must be"),
+        (dict(pool=17), "pool must be"),
+        (dict(pool=2.0), "pool must be"),
     ],
 )
 def test_bad_sampler_options_are_input_errors(tiny_ckpt, kwargs, match):
     with pytest.raises(InputError, match=match):
         SPVDCompleter(tiny_ckpt, **kwargs)
+
+
+def test_the_pull_defaults_to_the_checkpoints_and_the_caller_overrides(tmp_path):
+    torch.manual_seed(0)
+    path = tmp_path / "pull.safetensors"
+    sampler = {"steps": 2, "contact_sigma": 0.5, "contact_iterations": 7}
+    save_checkpoint(path, SPVDUNet(TINY), lam=1.0, step=0, sampler=sampler)
+    cloud = sphere_patch_cloud(np.random.default_rng(0), n=200, cap=1.0)
+    info = SPVDCompleter(path).complete(cloud, 128, rng=np.random.default_rng(0)).info
+    assert (info["contact_sigma"], info["contact_iterations"]) == (0.5, 7)
+    mine = SPVDCompleter(path, contact_sigma=0.2, contact_iterations=3)
+    assert (mine.contact_sigma, mine.contact_iterations) == (0.2, 3)
+    plain = SPVDCompleter(path, contact_sigma=0.0)  # 0 still turns it off
+    a = plain.complete(cloud, 128, rng=np.random.default_rng(0)).points
+    b = SPVDCompleter(path).complete(cloud, 128, rng=np.random.default_rng(0)).points
+    assert not np.allclose(a, b)
+
+
+def test_pool_draws_each_sample_from_the_union_of_several(tiny_ckpt):
+    cloud = sphere_patch_cloud(np.random.default_rng(0), n=200, cap=1.0)
+    rng = np.random.default_rng
+    plain = SPVDCompleter(tiny_ckpt, steps=2).complete(cloud, 128, n_samples=6, rng=rng(0))
+    pooled = SPVDCompleter(tiny_ckpt, steps=2, pool=3).complete(cloud, 128, n_samples=2, rng=rng(0))
+    assert pooled.samples.shape == (2, 128, 3) and pooled.info["pool"] == 3
+    np.testing.assert_array_equal(pooled.points, pooled.samples[0])
+    rows = plain.samples.view("f8,f8,f8")[..., 0]  # (6, 128): a point as one value
+    for k in range(2):
+        got = pooled.samples[k].view("f8,f8,f8")[:, 0]
+        source = [np.isin(got, rows[j]).sum() for j in range(6)]
+        # Every point comes from its own group of three samples, and each of the three
+        # gives some (about a third).
+        assert sum(source[3 * k : 3 * k + 3]) == 128 and min(source[3 * k : 3 * k + 3]) > 20
+    with pytest.raises(InputError, match="at most 64"):
+        SPVDCompleter(tiny_ckpt, steps=1, pool=16).complete(cloud, 16, n_samples=5)
 
 
 def run(*args):
@@ -246,6 +285,10 @@ def test_cli_takes_the_sampler_options_for_spvd_noise_too(cloud_file, tmp_path):
     assert res.exit_code == 0, res.stderr
     data = json.loads(res.stdout)
     assert data["completer"] == "spvd-noise" and data["prior"] is None and data["steps"] == 2
+    res = run(*args, "--steps", 1, "--pool", 2, "--samples", 2)
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["pool"] == 2
+    assert np.load(out.with_suffix(".samples.npz"))["samples"].shape == (2, 128, 3)
 
 
 def test_cli_baseline_output_has_normals_too(cloud_file, tmp_path):
@@ -264,6 +307,9 @@ def test_cli_baseline_output_has_normals_too(cloud_file, tmp_path):
         (["--guidance", 11], "--guidance"),
         (["--contact-sigma", -1], "--contact-sigma"),
         (["-c", "gpis", "--steps", 4], "sampler options of the spvd completer"),
+        (["-c", "gpis", "--pool", 2], "--pool: sampler options of the spvd completer"),
+        (["--pool", 17], "--pool"),
+        (["--pool", 8, "--samples", 9], "at most 64"),
     ],
 )
 def test_cli_bad_sampler_options_are_one_line_usage_errors(cloud_file, args, match, capsys):

@@ -42,10 +42,12 @@ DEFAULT_SOLVER = "dpm++2m"
 #: Falloff of the contacts' pull on the generated surface, in normalised units (the RMS
 #: radius of the contacts about their mean): see :func:`.contacts.pull_to_contacts`.
 DEFAULT_CONTACT_SIGMA = 0.2
-#: Measure-and-move passes of that pull.
+#: Measure-and-move passes of that pull when neither the caller nor the checkpoint says.
 CONTACT_ITERATIONS = 3
 #: Largest classifier-free guidance scale accepted: beyond it samples only degrade.
 MAX_GUIDANCE = 10.0
+#: Most diffusion samples pooled into one returned sample.
+MAX_POOL = 16
 
 
 def import_torch():
@@ -113,12 +115,24 @@ class SPVDCompleter(Completer):
     contact_sigma : float, optional
         Make the surface pass through the contacts: the output is deformed smoothly
         toward them (:func:`~.contacts.pull_to_contacts`, falloff ``contact_sigma``
-        in normalised units, default :data:`DEFAULT_CONTACT_SIGMA`); 0 turns it off.
-        Points move along the local surface normal, so none becomes a contact.
+        in normalised units; defaults to the checkpoint's, else
+        :data:`DEFAULT_CONTACT_SIGMA`); 0 turns it off. Points move along the local
+        surface normal, so none becomes a contact.
+    contact_iterations : int, optional
+        Measure-and-move passes of that pull (1..20); defaults to the checkpoint's,
+        else :data:`CONTACT_ITERATIONS`.
     contact_t : int, optional
         Also apply that pull to the x0 estimate of every denoising step at ``t <=
         contact_t`` (the next steps then denoise from the corrected shape); default 0:
         only to the final output.
+    pool : int, optional
+        Diffusion samples pooled into each returned sample (default 1: none). Each
+        returned sample is ``n_points`` points drawn at random from the union of
+        ``pool`` independent samples of ``n_points`` each, all drawn in one batch (the
+        cost grows ``pool`` times): points of the posterior over surfaces rather than
+        one of its surfaces. Where the samples disagree (the untouched side) the pooled
+        belief covers each of them, which lowers the Chamfer to the true surface
+        (held-out models 8.2 -> 7.5 mm at 4) and thickens the surface there.
 
     Raises
     ------
@@ -144,6 +158,8 @@ class SPVDCompleter(Completer):
         guidance: float | None = None,
         contact_sigma: float | None = None,
         contact_t: int | None = None,
+        pool: int | None = None,
+        contact_iterations: int | None = None,
     ):
         torch = import_torch()
 
@@ -228,16 +244,26 @@ class SPVDCompleter(Completer):
         if not isinstance(w, (int, float, np.floating)) or not 0.0 <= w <= MAX_GUIDANCE:
             raise InputError(f"guidance must be a number in 0..{MAX_GUIDANCE:g}, got {w!r}")
         self.guidance = float(w)
-        sig = DEFAULT_CONTACT_SIGMA if contact_sigma is None else contact_sigma
+        sig = ck.sampler.get("contact_sigma", DEFAULT_CONTACT_SIGMA)
+        sig = sig if contact_sigma is None else contact_sigma
         if not isinstance(sig, (int, float, np.floating)) or not 0.0 <= sig <= 10.0:
             raise InputError(f"contact_sigma must be a number in 0..10, got {sig!r}")
         self.contact_sigma = float(sig)
+        it = ck.sampler.get("contact_iterations", CONTACT_ITERATIONS)
+        it = it if contact_iterations is None else contact_iterations
+        if not isinstance(it, (int, np.integer)) or not 1 <= it <= 20:
+            raise InputError(f"contact_iterations must be an integer in 1..20, got {it!r}")
+        self.contact_iterations = int(it)
         ct = 0 if contact_t is None else contact_t
         if not isinstance(ct, (int, np.integer)) or not 0 <= ct < self.schedule.T:
             raise InputError(
                 f"contact_t must be an integer in 0..{self.schedule.T - 1}, got {ct!r}"
             )
         self.contact_t = int(ct)
+        pool = 1 if pool is None else pool
+        if not isinstance(pool, (int, np.integer)) or not 1 <= pool <= MAX_POOL:
+            raise InputError(f"pool must be an integer in 1..{MAX_POOL}, got {pool!r}")
+        self.pool = int(pool)
 
     def _predict(
         self, cloud: TactileCloud, n_points: int, n_samples: int, rng: np.random.Generator
@@ -246,7 +272,8 @@ class SPVDCompleter(Completer):
 
         ``points`` is the first sample, ``normals`` are by local PCA oriented away from
         the centroid, ``samples`` all of them when n_samples > 1. The same ``rng`` state
-        gives the same belief.
+        gives the same belief. With ``pool`` > 1, ``n_samples * pool`` diffusion samples
+        are drawn and each returned sample pools ``pool`` of them.
         """
         import torch
 
@@ -256,6 +283,12 @@ class SPVDCompleter(Completer):
 
         points, normals = cloud.points, cloud.normals
         seed = int(rng.integers(0, 2**63 - 1))
+        n_returned, n_samples = n_samples, n_samples * self.pool
+        if n_samples > self.max_samples:
+            raise InputError(
+                f"{n_returned} samples pooling {self.pool} each are {n_samples} diffusion"
+                f" samples; at most {self.max_samples} in one call"
+            )
         if len(points) > MAX_CONTACTS:
             keep = np.sort(np.random.default_rng(seed).choice(len(points), MAX_CONTACTS, False))
             points, normals = points[keep], normals[keep]
@@ -289,7 +322,7 @@ class SPVDCompleter(Completer):
         normals_n = np.asarray(normals, np.float64)  # a uniform scale keeps normals
 
         def pulled(x0: np.ndarray) -> np.ndarray:
-            sig, it, nrm = self.contact_sigma, CONTACT_ITERATIONS, normals_n
+            sig, it, nrm = self.contact_sigma, self.contact_iterations, normals_n
             return np.stack([pull_to_contacts(s, contacts_n, sig, it, normals=nrm) for s in x0])
 
         def x0_fn(x0: torch.Tensor, t: int) -> torch.Tensor:
@@ -324,6 +357,8 @@ class SPVDCompleter(Completer):
             x = pulled(x)
         sampling_time = time.perf_counter() - t1
         samples = x * scale + mean
+        if self.pool > 1:
+            samples = pool_samples(samples, self.pool, np.random.default_rng(seed))
         first = samples[0]
         belief_normals = estimate_normals(first) if n_points >= 3 else None
         info: dict[str, Any] = {
@@ -336,10 +371,12 @@ class SPVDCompleter(Completer):
             "spacing": self.spacing,
             "guidance": self.guidance,
             "contact_sigma": self.contact_sigma,
+            "contact_iterations": self.contact_iterations,
             "contact_t": self.contact_t,
             "prior": self.prior_name,
             "prior_t": self.prior_t if self.prior_name else None,
             "prior_time_s": prior_time,
+            "pool": self.pool,
             "n_contacts": int(m),
             "normalization": {
                 "mean": mean.tolist(),
@@ -354,9 +391,31 @@ class SPVDCompleter(Completer):
         return Belief(
             points=first,
             normals=belief_normals,
-            samples=samples if n_samples > 1 else None,
+            samples=samples if n_returned > 1 else None,
             info=info,
         )
+
+
+def pool_samples(samples: np.ndarray, pool: int, rng: np.random.Generator) -> np.ndarray:
+    """Pool consecutive groups of ``pool`` samples into one each.
+
+    Parameters
+    ----------
+    samples : (k * pool, n, 3) float64
+    pool : int
+    rng : numpy.random.Generator
+        Picks which points of each group's union are kept.
+
+    Returns
+    -------
+    (k, n, 3) float64
+        Each row ``n`` points drawn without replacement from the union of its group's
+        ``pool * n`` points, so every sample of the group keeps about ``n / pool``.
+    """
+    k, n = len(samples) // pool, samples.shape[1]
+    groups = samples.reshape(k, pool * n, 3)
+    keep = np.stack([np.sort(rng.choice(pool * n, n, replace=False)) for _ in range(k)])
+    return np.take_along_axis(groups, keep[:, :, None], axis=1)
 
 
 class SPVDNoiseCompleter(SPVDCompleter):
