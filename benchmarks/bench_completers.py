@@ -6,7 +6,8 @@ JSON when they can be, else kept as strings), e.g. ``superquadric``, ``gpis`` or
 same samples (``tactilekit.evaluation.sample_order``: spread over records and
 truncation levels) and the same seed. For each dataset it prints, per arm, the mean
 Chamfer (mm) over all samples, at truncation >= 50 %, per category (a broad dataset's
-families, the held-out models), the F-score at 5 mm, the median completion time, and
+families, the held-out models), the F-score at 5 mm, the median completion time (with
+``--contacts`` the mean distance from the contacts to the belief's mesh), and
 each arm's Chamfer as a ratio to the first arm's (compared within one run).
 
     OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_completers.py \\
@@ -60,6 +61,9 @@ def summarise(rows: list[dict]) -> dict:
         "chamfer_sparse_mm": mean(sparse, "chamfer_mm"),
         "fscore": mean(rows, "fscore"),
         "time_s": float(np.median([r["time_s"] for r in rows])) if rows else float("nan"),
+        "contact_mesh_mm": mean(rows, "contact_mesh_mm")
+        if rows and "contact_mesh_mm" in rows[0]
+        else None,
         "per_category": {
             c: mean([r for r in rows if r["category"] == c], "chamfer_mm") for c in cats
         },
@@ -74,6 +78,9 @@ def main() -> None:
     ap.add_argument("--limit", type=int, default=48, help="samples per dataset")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument(
+        "--contacts", action="store_true", help="also the contacts' distance to the belief mesh"
+    )
     args = ap.parse_args()
 
     arms = [(a, *parse_arm(a)) for a in args.arms]
@@ -90,6 +97,7 @@ def main() -> None:
                 rng=np.random.default_rng(args.seed),
                 limit=args.limit,
                 skipped=skipped,
+                contacts_to_mesh=args.contacts,
             )
             out[data][label] = {**summarise(rows), "skipped": len(skipped)}
             print(f"{data} {label}: {out[data][label]['chamfer_mm']:.2f} mm", file=sys.stderr)
@@ -101,18 +109,18 @@ def main() -> None:
         cats = sorted({c for r in res.values() for c in r["per_category"]})
         print(f"\n{data} ({args.split}, {next(iter(res.values()))['n']} samples)")
         print(
-            "| arm | Chamfer mm | x first | trunc >= 50 % | F@5mm | time s | "
+            "| arm | Chamfer mm | x first | trunc >= 50 % | F@5mm | time s | contacts mm | "
             + " | ".join(cats)
             + " |"
         )
-        print("|---" * (6 + len(cats)) + "|")
+        print("|---" * (7 + len(cats)) + "|")
         for label, r in res.items():
             cells = [f"{r['per_category'].get(c, float('nan')):.2f}" for c in cats]
+            to_mesh = "-" if r["contact_mesh_mm"] is None else f"{r['contact_mesh_mm']:.2f}"
             print(
                 f"| {label} | {r['chamfer_mm']:.2f} | {r['chamfer_mm'] / ref:.2f} |"
-                f" {r['chamfer_sparse_mm']:.2f} | {r['fscore']:.3f} | {r['time_s']:.2f} | "
-                + " | ".join(cells)
-                + " |"
+                f" {r['chamfer_sparse_mm']:.2f} | {r['fscore']:.3f} | {r['time_s']:.2f} |"
+                f" {to_mesh} | " + " | ".join(cells) + " |"
             )
 
 

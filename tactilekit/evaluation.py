@@ -42,11 +42,15 @@ def evaluate_completer(
     limit: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     skipped: list[dict[str, Any]] | None = None,
+    contacts_to_mesh: bool = False,
 ) -> list[dict[str, Any]]:
     """One row per (record, truncation) sample: Chamfer (mm, normalised), F-score, time.
 
     ``time_s`` is the completion's own ``Belief.info["time_s"]`` (the whole
-    :meth:`~tactilekit.interfaces.Completer.complete` call). With a ``skipped`` list, a
+    :meth:`~tactilekit.interfaces.Completer.complete` call). With ``contacts_to_mesh``
+    each row also has ``contact_mesh_mm``, the mean distance from the sample's contacts
+    to the belief's surface mesh (:func:`tactilekit.export.belief_mesh`, what
+    ``--mesh`` writes): how closely the belief honours what was measured. With a ``skipped`` list, a
     sample the completer refuses as input (too few distinct contacts) is appended to it
     as ``{"record", "category", "truncation", "reason"}`` instead of ending the run.
     """
@@ -74,6 +78,13 @@ def evaluate_completer(
             continue
         gt = np.asarray(rec.gt_points, np.float64)
         f, p, r = fscore(belief.points, gt, threshold)
+        extra = {}
+        if contacts_to_mesh:
+            from .export import belief_mesh, belief_normals
+
+            mesh = belief_mesh(belief.points, belief_normals(belief))
+            _, dist, _ = mesh.nearest.on_surface(cloud.points)
+            extra["contact_mesh_mm"] = 1000.0 * float(np.mean(dist))
         rows.append(
             {
                 "record": int(rec.mesh_id),
@@ -86,6 +97,7 @@ def evaluate_completer(
                 "precision": p,
                 "recall": r,
                 "time_s": belief.info["time_s"],
+                **extra,
             }
         )
         if progress:

@@ -73,7 +73,8 @@ def complete(
         min=0.0,
         max=10.0,
         help="spvd: falloff of the pull that makes the surface pass through the contacts,"
-        " in units of the contacts' RMS radius (0 = off; default 0.2).",
+        " in units of the contacts' RMS radius (0 = off; default: the checkpoint's, 0.2 for"
+        " spvd, 0.5 for spvd-noise).",
     ),
     pool: int | None = typer.Option(
         None,

@@ -115,3 +115,28 @@ def test_limited_evaluation_covers_every_level(tiny_dataset):
     )
     assert sorted({r["truncation"] for r in rows}) == [round(0.1 * i, 1) for i in range(10)]
     assert {r["record"] for r in rows} == {0, 1}
+    assert "contact_mesh_mm" not in rows[0]
+
+
+def test_evaluation_measures_the_contacts_distance_to_the_belief_mesh(tiny_dataset):
+    from tactilekit.data import TactileDataset
+    from tactilekit.evaluation import evaluate_completer
+    from tactilekit.plugins import create
+
+    ds = TactileDataset(tiny_dataset, "test")
+    kw = dict(n_points=512, rng=np.random.default_rng(0), limit=4, contacts_to_mesh=True)
+    fit = evaluate_completer(create("completer", "superquadric"), ds, **kw)
+    # A fit through the contacts' sphere passes within a millimetre of them; a mesh of
+    # the same points moved 5 mm outward is 5 mm off.
+    assert all(0.0 <= r["contact_mesh_mm"] < 1.0 for r in fit)
+
+    class Outward(type(create("completer", "superquadric"))):
+        def _predict(self, cloud, n_points, n_samples, rng):
+            belief = super()._predict(cloud, n_points, n_samples, rng)
+            centre = np.asarray(belief.info["centre_m"])
+            out = belief.points - centre
+            belief.points = centre + out * (1 + 0.005 / np.linalg.norm(out, axis=1))[:, None]
+            return belief
+
+    off = evaluate_completer(Outward(), ds, **kw)
+    assert all(4.0 < r["contact_mesh_mm"] < 6.0 for r in off)

@@ -132,7 +132,8 @@ class SPVDCompleter(Completer):
         cost grows ``pool`` times): points of the posterior over surfaces rather than
         one of its surfaces. Where the samples disagree (the untouched side) the pooled
         belief covers each of them, which lowers the Chamfer to the true surface
-        (held-out models 8.2 -> 7.5 mm at 4) and thickens the surface there.
+        (``spvd-noise`` on the held-out models: 7.97 -> 7.41 mm at 4) and thickens the
+        surface there.
 
     Raises
     ------
@@ -422,10 +423,10 @@ class SPVDNoiseCompleter(SPVDCompleter):
     """``spvd`` with the noise-start weights (:data:`NOISE_CHECKPOINT`) by default.
 
     The same model and options; its shipped weights sample the paper's way, from pure
-    noise (6 DPM-Solver++ steps, no prior), and are better than ``spvd``'s
-    superquadric-seeded default on shapes beyond primitives (held-out models 8.2 against
-    11.0 mm) and worse inside the exploration loop on the benchmark's primitives
-    (docs/completion.md).
+    noise (6 DPM-Solver++ steps, no prior, a wider pull onto the contacts: sigma 0.5,
+    10 passes), and are better than ``spvd``'s superquadric-seeded default on shapes
+    beyond primitives (held-out models 7.97 against 10.79 mm; 7.41 with ``pool=4``) and
+    worse inside the exploration loop on the benchmark's primitives (docs/completion.md).
     """
 
     name = "spvd-noise"
