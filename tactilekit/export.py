@@ -131,8 +131,10 @@ def belief_mesh(
     edge = 2 * step  # the grid's skin is outside: the surface cannot run off the grid
     vol[[0, -1]] = vol[:, [0, -1]] = vol[:, :, [0, -1]] = edge
     # A node exactly on the surface (a flat face on a grid plane) gives triangles of zero
-    # area, which trimesh drops, opening holes; nudged outside it gives none.
-    vol[np.abs(vol) < 1e-6 * step] = 1e-6 * step
+    # area, which trimesh drops, opening holes; nudged outside it gives none. The nudge
+    # keeps the vertices around such a node apart by more than float32 resolves at a
+    # metre (PLY stores float32: closer ones merge on reading and pinch the surface).
+    vol[np.abs(vol) < 1e-3 * step] = 1e-3 * step
     verts, faces = mcubes.marching_cubes(vol, 0.0)
     if not len(faces):
         raise ExecutionError("no surface found: the points bound no volume")

@@ -167,6 +167,20 @@ def test_completer_pull_brings_the_belief_to_the_contacts(tiny_ckpt):
     assert contact_distances(cloud.points, b2.points)["plane"].mean() < 0.5 * d3
 
 
+def test_the_pull_on_a_dense_cloud_uses_a_subset_and_still_reaches_every_part(tiny_ckpt):
+    from tactilekit_plugins.completers.spvd.completer import MAX_PULL_CONTACTS
+
+    cloud = sphere_patch_cloud(np.random.default_rng(1), n=MAX_PULL_CONTACTS + 1500, cap=1.0)
+    rng = np.random.default_rng
+    kw = dict(prior="superquadric", prior_t=5)
+    b0 = SPVDCompleter(tiny_ckpt, contact_sigma=0.0, **kw).complete(cloud, 512, rng=rng(0))
+    b1 = SPVDCompleter(tiny_ckpt, **kw).complete(cloud, 512, rng=rng(0))
+    d0 = contact_distances(cloud.points, b0.points)["plane"]
+    d1 = contact_distances(cloud.points, b1.points)["plane"]
+    # Every contact, in the subset or not, ends up nearer the belief.
+    assert d1.mean() < 0.5 * d0.mean() and np.percentile(d1, 95) < np.percentile(d0, 95)
+
+
 def test_sampler_options_reach_the_sampler(tiny_ckpt):
     cloud = sphere_patch_cloud(np.random.default_rng(0), n=200, cap=1.0)
     rng = np.random.default_rng

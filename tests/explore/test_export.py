@@ -143,3 +143,16 @@ def test_open_belief_gets_a_thin_shell_not_the_grid_walls():
     assert mesh.bounds[1][2] < 0.005
     _, dist, _ = trimesh.proximity.closest_point(mesh, bowl)
     assert dist.mean() < 1e-3
+
+
+def test_belief_mesh_stays_watertight_through_a_ply_file(tmp_path):
+    """A superquadric belief whose marching-cubes surface had two vertices closer than
+    float32 resolves: PLY stores float32, and reading it back merged them into a pinch
+    (not watertight) until the near-surface nudge kept them apart."""
+    data = np.load(Path(__file__).parent / "data" / "pinch_belief.npz")
+    mesh = belief_mesh(data["points"], data["normals"])
+    assert mesh.is_watertight
+    for suffix in (".ply", ".obj"):
+        write_mesh(tmp_path / f"m{suffix}", mesh)
+        back = trimesh.load(tmp_path / f"m{suffix}", force="mesh")
+        assert back.is_watertight and len(back.vertices) == len(mesh.vertices)

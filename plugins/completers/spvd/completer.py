@@ -42,6 +42,10 @@ DEFAULT_SOLVER = "dpm++2m"
 #: Falloff of the contacts' pull on the generated surface, in normalised units (the RMS
 #: radius of the contacts about their mean): see :func:`.contacts.pull_to_contacts`.
 DEFAULT_CONTACT_SIGMA = 0.2
+#: Contacts beyond this many are subsampled for the pull: a point's move averages its
+#: 24 nearest contacts, which a dense strip crowds within a millimetre or two anyway,
+#: and each pass fits a plane at every contact.
+MAX_PULL_CONTACTS = 2048
 #: Measure-and-move passes of that pull when neither the caller nor the checkpoint says.
 CONTACT_ITERATIONS = 3
 #: Largest classifier-free guidance scale accepted: beyond it samples only degrade.
@@ -321,6 +325,9 @@ class SPVDCompleter(Completer):
 
         contacts_n = cp[:m].double().cpu().numpy()
         normals_n = np.asarray(normals, np.float64)  # a uniform scale keeps normals
+        if m > MAX_PULL_CONTACTS:
+            keep = np.random.default_rng(seed).choice(m, MAX_PULL_CONTACTS, replace=False)
+            contacts_n, normals_n = contacts_n[keep], normals_n[keep]
 
         def pulled(x0: np.ndarray) -> np.ndarray:
             sig, it, nrm = self.contact_sigma, self.contact_iterations, normals_n
