@@ -24,6 +24,8 @@ A_MIN, A_MAX = 3e-3, 0.5
 MAX_FIT_POINTS = 400
 #: Weight of the normal residual against the radial one (m per unit of 1 - cos).
 NORMAL_WEIGHT = 0.01
+#: Weights (per sqrt(n) contacts) of the priors on the exponents and on the log-scales.
+EXPONENT_PRIOR, SCALE_PRIOR = 1e-3, 2e-3
 
 
 def _spow(x: np.ndarray, e: float) -> np.ndarray:
@@ -69,7 +71,9 @@ def _prior(theta: np.ndarray, n: int, r0: float) -> np.ndarray:
     # the far extents unconstrained. Weighted by sqrt(n) so that a scale off by a factor
     # e costs as much as a 2 mm radial error at every contact.
     w = np.sqrt(n)
-    return np.r_[1e-3 * w * (theta[3:5] - 1.0), 2e-3 * w * (theta[:3] - np.log(r0))]
+    return np.r_[
+        EXPONENT_PRIOR * w * (theta[3:5] - 1.0), SCALE_PRIOR * w * (theta[:3] - np.log(r0))
+    ]
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -101,6 +105,7 @@ def _jacobian(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) ->
     local = d @ R
     n = len(pts)
     sign = np.sign(local)
+    F, g = _inside_outside(local, a, e1, e2)
     q = np.abs(local) / a + 1e-12
     lq = np.log(q)
     # d log q_j: by its log-scale (-1 but for the offset) and by its local coordinate.
@@ -119,9 +124,7 @@ def _jacobian(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) ->
     dk[3:5] = -e2 / e1**2, 1 / e1
     dz = z[:, None] * (2 / e1) * dlq[:, 2]
     dz[:, 3] -= z * lq[:, 2] * 2 / e1**2
-    sk = s**k
-    F = sk + z
-    dF = sk[:, None] * (k * dlns + ls[:, None] * dk) + dz
+    dF = (s**k)[:, None] * (k * dlns + ls[:, None] * dk) + dz
     norm = np.linalg.norm(local, axis=1)
     G = F ** (-e1 / 2)
     dG = -G[:, None] * (e1 / 2) * dF / F[:, None]
@@ -129,10 +132,6 @@ def _jacobian(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) ->
     drad = -norm[:, None] * dG
     drad[:, 5:] += (1 - G)[:, None] * local / norm[:, None]
     # The normal term, through the log-derivatives of the unnormalised gradient g.
-    g = np.empty((n, 3))
-    g[:, :2] = (s ** (k - 1))[:, None] * q[:, :2] ** (2 / e2 - 1) / a[:2]
-    g[:, 2] = q[:, 2] ** (2 / e1 - 1) / a[2]
-    g *= sign
     dlg = np.empty((n, 3, 8))
     for j in range(2):
         dlg[:, j] = (k - 1) * dlns + ls[:, None] * dk + (2 / e2 - 1) * dlq[:, j]
@@ -159,8 +158,8 @@ def _jacobian(theta: np.ndarray, pts: np.ndarray, nrm: np.ndarray, r0: float) ->
     J[n : 2 * n, 5:8] -= NORMAL_WEIGHT * np.einsum("nk,nkm->nm", gh, dm_rot)
     w = np.sqrt(n)
     J[2 * n :] = 0.0
-    J[2 * n, 3] = J[2 * n + 1, 4] = 1e-3 * w
-    J[2 * n + 2 :, :3] = 2e-3 * w * np.eye(3)
+    J[2 * n, 3] = J[2 * n + 1, 4] = EXPONENT_PRIOR * w
+    J[2 * n + 2 :, :3] = SCALE_PRIOR * w * np.eye(3)
     return J
 
 
