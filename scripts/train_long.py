@@ -52,6 +52,12 @@ def main() -> None:
     ap.add_argument("--max-time-h", type=float, help="stop (saving) after this many hours")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
+        "--distill",
+        help="teacher checkpoint: distill its sampler into --distill-steps steps instead"
+        " (the student starts from --init, by default the teacher)",
+    )
+    ap.add_argument("--distill-steps", type=int, default=3)
+    ap.add_argument(
         "--global-dim",
         type=int,
         default=128,
@@ -79,12 +85,16 @@ def main() -> None:
         threads=args.threads,
         max_time=None if args.max_time_h is None else 3600.0 * args.max_time_h,
         device="cpu",
+        distill=args.distill,
+        distill_steps=args.distill_steps,
     )
 
     def progress(rec: dict) -> None:
         print(rec, flush=True)
 
     init = None if args.init == "none" else args.init
+    if args.distill and init == CONTINUED:  # the default start: the teacher itself
+        init = args.distill
     base = load_checkpoint(init).config if init else SPVDConfig()
     base.global_dim = args.global_dim
     res = train(

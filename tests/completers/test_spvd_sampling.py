@@ -9,7 +9,11 @@ from _spvd_quick import TINY
 from tactilekit_plugins.completers.spvd import SPVDCompleter
 from tactilekit_plugins.completers.spvd.checkpoint import save_checkpoint
 from tactilekit_plugins.completers.spvd.completer import DEFAULT_CHECKPOINT
-from tactilekit_plugins.completers.spvd.contacts import contact_distances, pull_to_contacts
+from tactilekit_plugins.completers.spvd.contacts import (
+    contact_distances,
+    pull_to_contacts,
+    smallest_axes,
+)
 from tactilekit_plugins.completers.spvd.diffusion import Schedule, ddim_sample
 from tactilekit_plugins.completers.spvd.model import SPVDUNet
 from typer.testing import CliRunner
@@ -140,6 +144,25 @@ def test_pull_with_measured_normals_flattens_a_noisy_layer_onto_the_contacts():
     assert spread[2] < 0.5 * spread[0] and spread[2] < 0.8 * spread[1], spread
     # On the contacts' surface within its curvature over sigma (tangent planes lie outside).
     assert abs(np.linalg.norm(projected[near], axis=1).mean() - 1.0) < 0.01
+
+
+def test_plane_normals_are_the_smallest_principal_axes_even_when_degenerate():
+    rng = np.random.default_rng(0)
+    flat = rng.normal(size=(500, 10, 3)) * np.array([1.0, 0.4, 1e-3])  # noisy planes
+    rot = np.linalg.qr(rng.normal(size=(500, 3, 3)))[0]
+    nb = np.einsum("mij,mkj->mki", rot, flat)
+    d = nb - nb.mean(axis=1, keepdims=True)
+    cov = d.transpose(0, 2, 1) @ d
+    # A line, a point, an isotropic ball, a diagonal matrix: no unique or no cross-product
+    # answer, where the closed form must still give a unit axis of the smallest eigenvalue.
+    cov[:4] = [np.outer([1, 2, 3], [1, 2, 3]), np.zeros((3, 3)), np.eye(3), np.diag([3, 1, 2])]
+    axes = smallest_axes(cov)
+    np.testing.assert_allclose(np.linalg.norm(axes, axis=1), 1.0, atol=1e-12)
+    rayleigh = np.einsum("mi,mij,mj->m", axes, cov, axes)
+    np.testing.assert_allclose(rayleigh, np.linalg.eigvalsh(cov)[:, 0], atol=1e-12)
+    np.testing.assert_allclose(np.abs(axes[3]), [0, 1, 0], atol=1e-12)
+    truth = rot[4:, :, 2]  # the rotated third axis: the planes' normal
+    assert np.abs(np.einsum("mi,mi->m", axes[4:], truth)).min() > 0.999
 
 
 def test_pull_without_contacts_or_points_changes_nothing():

@@ -170,8 +170,13 @@ def ddim_timesteps(
     return out
 
 
-@torch.no_grad()
-def ddim_sample(
+def ddim_sample(*args, **kwargs) -> Tensor:
+    """:func:`sample` without autograd: what the completer runs (same arguments)."""
+    with torch.no_grad():
+        return sample(*args, **kwargs)
+
+
+def sample(
     denoise: Denoiser,
     schedule: Schedule,
     shape: tuple[int, int, int],
@@ -191,8 +196,11 @@ def ddim_sample(
 ) -> Tensor:
     """Sample point clouds with DDIM or DPM-Solver++(2M).
 
-    Both solvers evaluate the network once per step (twice with guidance) on the same
-    grid (:func:`ddim_timesteps`) and end on the last step's x0 estimate.
+    Gradients flow through ``denoise`` when the caller has them enabled (distillation
+    trains a student through its whole few-step trajectory); :func:`ddim_sample` is the
+    same without them. Both solvers evaluate the network once per step (twice with
+    guidance) on the same grid (:func:`ddim_timesteps`) and end on the last step's x0
+    estimate.
     ``"dpm++2m"`` (Lu et al. 2022, Algorithm 2, data prediction) replaces DDIM's x0 in
     each update after the first by the second-order extrapolation
     ``(1 + 1/2r) x0_i - 1/2r x0_(i-1)``, ``r`` the ratio of successive log-SNR steps:
@@ -305,3 +313,75 @@ def ddim_sample(
             z = torch.stack([torch.randn(shape[1:], generator=generator) for _ in range(shape[0])])
             x = x + sigma * z.to(device, x.dtype)
     return x
+
+
+def distillation_loss(
+    student: Denoiser,
+    teacher: Denoiser,
+    schedule: Schedule,
+    shape: tuple[int, int, int],
+    *,
+    steps: int,
+    teacher_steps: int,
+    generator: torch.Generator,
+    solver: str = "dpm++2m",
+    spacing: str = "quadratic",
+    teacher_solver: str | None = None,
+    teacher_spacing: str | None = None,
+    clip_x0: float | None = None,
+    device: torch.device | str = "cpu",
+) -> Tensor:
+    """Trajectory distillation: the student's ``steps``-step sample against the teacher's.
+
+    Both samplers start from the same noise (a copy of ``generator``'s state) and run
+    deterministically (eta 0); the loss is the mean squared distance between the two
+    final samples, point by point (the same noise gives the same point order), and it
+    is backpropagated through every step of the student's trajectory, so the student
+    learns what its few steps must predict to land where the teacher's many land
+    (direct distillation, Luhman & Luhman 2021, with the solver of the sampler it ships
+    with rather than one jump).
+
+    Parameters
+    ----------
+    student, teacher : callable
+        ``denoise(x_t, t) -> eps`` with the condition bound; the teacher runs without
+        gradients.
+    shape : (B, N, 3)
+    steps, teacher_steps : int
+        Network evaluations of each sampler.
+    generator : torch.Generator
+        The initial noise; advanced as one draw of ``shape``.
+    solver, spacing : str
+        The student's sampler (what its checkpoint must name to be sampled as trained).
+    teacher_solver, teacher_spacing : str, optional
+        The teacher's; default the student's.
+
+    Returns
+    -------
+    loss : () float32
+    """
+    shared = torch.Generator().set_state(generator.get_state())
+    with torch.no_grad():
+        target = sample(
+            teacher,
+            schedule,
+            shape,
+            steps=teacher_steps,
+            generator=shared,
+            device=device,
+            clip_x0=clip_x0,
+            solver=teacher_solver or solver,
+            spacing=teacher_spacing or spacing,
+        )
+    out = sample(
+        student,
+        schedule,
+        shape,
+        steps=steps,
+        generator=generator,
+        device=device,
+        clip_x0=clip_x0,
+        solver=solver,
+        spacing=spacing,
+    )
+    return ((out - target) ** 2).mean()

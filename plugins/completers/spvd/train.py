@@ -109,6 +109,17 @@ class TrainOptions:
         validation, for the mean Chamfer (0 skips it).
     val_steps : int
         DDIM steps of that sampler.
+    distill : str, optional
+        A teacher checkpoint: train a student to reproduce, in ``distill_steps`` steps,
+        the teacher's sample from the same noise with the teacher's own sampler (its
+        checkpoint's solver, steps and spacing; :func:`~.diffusion.distillation_loss`)
+        instead of the denoising loss. The student starts from the teacher's weights
+        unless ``init`` says otherwise, must have its architecture, and ships with the
+        teacher's sampler settings at ``distill_steps`` steps; ``cond_drop``,
+        ``loss_weight`` and ``t_max`` do not apply, and the validation Chamfer samples
+        the student as it ships.
+    distill_steps : int
+        The student's steps.
     """
 
     n_points: int = 2048
@@ -140,6 +151,8 @@ class TrainOptions:
     snr_gamma: float = 5.0
     val_chamfer_samples: int = 8
     val_steps: int = 10
+    distill: str | None = None
+    distill_steps: int = 3
 
 
 @dataclass
@@ -434,7 +447,13 @@ def train(
 
     from .checkpoint import load_checkpoint, save_checkpoint
     from .completer import DEFAULT_PRIOR_T
-    from .diffusion import WEIGHTINGS, Schedule, loss_weights, training_loss
+    from .diffusion import (
+        WEIGHTINGS,
+        Schedule,
+        distillation_loss,
+        loss_weights,
+        training_loss,
+    )
     from .model import SPVDConfig, SPVDUNet
 
     opts = replace(options) if options is not None else TrainOptions()
@@ -463,6 +482,9 @@ def train(
         torch.set_num_threads(int(opts.threads))
     device = torch.device(opts.device or ("cuda" if torch.cuda.is_available() else "cpu"))
 
+    teacher = _teacher(opts, device) if opts.distill is not None else None
+    if teacher is not None and init is None:
+        init = opts.distill
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     last_path, model_path = out / LAST, out / FINAL
@@ -497,6 +519,10 @@ def train(
         with torch.random.fork_rng(devices=[]):  # the initial weights follow the seed
             torch.manual_seed(seed)
             model = SPVDUNet(config or SPVDConfig()).to(device)
+    if teacher is not None and model.config.to_json() != teacher.config.to_json():
+        raise CheckpointError(
+            f"the student's architecture differs from the teacher's ({opts.distill})"
+        )
     model.train()
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     if opt_state is not None:
@@ -573,17 +599,18 @@ def train(
         mse = torch.cat(per_sample)
         return float((w * mse).mean()), float(mse.mean())
 
-    def val_chamfer() -> float | None:
-        """Mean Chamfer (mm) of the saved weights, sampled from noise, on the fixed clouds."""
+    def val_chamfer(path: Path = model_path, steps: int | None = None) -> float | None:
+        """Mean Chamfer (mm) of the saved weights, sampled from noise, on the fixed clouds
+        (a distilled student at its own steps, with the teacher's sampler)."""
         from tactilekit.geometry.metrics import chamfer_distance
 
         from .completer import SPVDCompleter
 
         if not val[3]:
             return None
-        comp = SPVDCompleter(
-            model_path, steps=opts.val_steps, device=str(device), eta=0.0, prior="none"
-        )
+        if steps is None:
+            steps = opts.distill_steps if teacher is not None else opts.val_steps
+        comp = SPVDCompleter(path, steps=steps, device=str(device), eta=0.0, prior="none")
         d = []
         for k, (cloud, gt) in enumerate(val[3]):
             rng_k = np.random.default_rng([seed, 7, k])
@@ -617,6 +644,10 @@ def train(
         "data": _describe(dataset_root, source),
     }
     sampler = {"steps": opts.sampler_steps, "eta": opts.sampler_eta, "clip_x0": opts.clip_x0}
+    if teacher is not None:  # sampled as it was trained: the teacher's sampler, fewer steps
+        sampler = dict(teacher.sampler, steps=opts.distill_steps, teacher_steps=teacher.steps)
+        sampler.update(solver=teacher.solver, spacing=teacher.spacing, clip_x0=teacher.clip_x0)
+        sampler.update(eta=0.0, distilled_from=str(opts.distill))
     if opts.sampler_prior is not None:
         sampler["prior"] = opts.sampler_prior
         sampler["prior_t"] = opts.t_max if opts.t_max is not None else DEFAULT_PRIOR_T
@@ -652,6 +683,8 @@ def train(
         if val is not None and start == 0:
             rec.update(validate(0))
             val_loss, val_cd = rec["val_loss"], rec.get("val_chamfer_mm")
+            if teacher is not None:  # the target the student's Chamfer is read against
+                rec["teacher_val_chamfer_mm"] = val_chamfer(Path(opts.distill), teacher.steps)
         log(rec)
     n_src = len(source)
     while step < total:
@@ -669,23 +702,42 @@ def train(
         for group in optimizer.param_groups:
             group["lr"] = cur_lr
 
-        if opts.cond_drop > 0:
+        if opts.cond_drop > 0 and teacher is None:
             drop = np.random.default_rng([seed, 2, step]).random(batch_size) < opts.cond_drop
             cp, cn, cb = drop_condition(cp, cn, cb, drop)
 
         def denoise(x, t, cp=cp, cn=cn, cb=cb):
             return model(x, t, cp, cn, cb)
 
-        loss = training_loss(
-            denoise,
-            schedule,
-            x0,
-            generator=gen,
-            t_max=opts.t_max,
-            weighting=opts.loss_weight,
-            gamma=opts.snr_gamma,
-            sigma_data=cfg.sigma_data,
-        )
+        if teacher is not None:
+
+            def guide(x, t, cp=cp, cn=cn, cb=cb):
+                return teacher.model(x, t, cp, cn, cb)
+
+            loss = distillation_loss(
+                denoise,
+                guide,
+                schedule,
+                tuple(x0.shape),
+                steps=opts.distill_steps,
+                teacher_steps=teacher.steps,
+                generator=gen,
+                solver=teacher.solver,
+                spacing=teacher.spacing,
+                clip_x0=teacher.clip_x0,
+                device=device,
+            )
+        else:
+            loss = training_loss(
+                denoise,
+                schedule,
+                x0,
+                generator=gen,
+                t_max=opts.t_max,
+                weighting=opts.loss_weight,
+                gamma=opts.snr_gamma,
+                sigma_data=cfg.sigma_data,
+            )
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         gnorm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), opts.grad_clip))
@@ -732,6 +784,54 @@ def train(
         elapsed=time.perf_counter() - t_start,
         history=history,
         val_chamfer_mm=val_cd,
+    )
+
+
+@dataclass
+class _Teacher:
+    """What distillation needs of the teacher: its network and its resolved sampler."""
+
+    model: Any
+    config: Any
+    sampler: dict[str, Any]
+    solver: str
+    steps: int
+    spacing: str
+    clip_x0: float
+
+
+def _teacher(opts: TrainOptions, device: Any) -> _Teacher:
+    """Load the teacher of ``opts.distill`` with its sampler resolved as the completer
+    resolves it; refuse what a trajectory from noise cannot reproduce."""
+    from .checkpoint import load_checkpoint
+    from .completer import SPVDCompleter
+
+    if not 1 <= int(opts.distill_steps) <= 100:
+        raise InputError(f"distill_steps must be in 1..100, got {opts.distill_steps}")
+    comp = SPVDCompleter(opts.distill, device=str(device))
+    if comp.prior_name is not None:
+        raise InputError(
+            f"the teacher {opts.distill} samples from the prior {comp.prior_name!r}; distill"
+            " a noise-start checkpoint (e.g. spvd-noise's)"
+        )
+    if comp.guidance != 1.0 or comp.eta != 0.0:
+        raise InputError(f"the teacher {opts.distill} samples with guidance or eta > 0")
+    if opts.distill_steps >= comp.steps:
+        raise InputError(
+            f"distill_steps ({opts.distill_steps}) must be fewer than the teacher's"
+            f" {comp.steps} steps"
+        )
+    model = comp.model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return _Teacher(
+        model=model,
+        config=comp.config,
+        sampler=dict(load_checkpoint(opts.distill).sampler),
+        solver=comp.solver,
+        steps=comp.steps,
+        spacing=comp.spacing,
+        clip_x0=float(comp.clip_x0),
     )
 
 
