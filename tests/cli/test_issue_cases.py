@@ -18,12 +18,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tactilekit_plugins.completers.spvd.completer import DEFAULT_CHECKPOINT
 
 from tactilekit.cli import main
 from tactilekit.cloud_io import write_cloud
 from tactilekit.testing import sphere_patch_cloud
 
 FUZZ = Path(__file__).resolve().parents[1] / "data" / "fuzz"
+SPVD_DEFAULT = DEFAULT_CHECKPOINT  # superquadric-seeded: no teacher for distillation
 
 
 class Files:
@@ -118,6 +120,13 @@ CASES = [
     Case("train_prior_unknown",
          lambda f: ["train", "--data", "synthetic", "--prior", "foo", "--out", f.out("spvd")],
          2, "--prior: unknown completer 'foo'"),
+    Case("train_distill_missing",
+         lambda f: ["train", "--data", "synthetic", "--distill", f.out("no.safetensors")],
+         2, "--distill checkpoint"),
+    Case("train_distill_prior_teacher",
+         lambda f: ["train", "--data", "synthetic", "--steps", "1", "--out", f.out("d"),
+                    "--distill", str(SPVD_DEFAULT)],
+         2, "samples from the prior 'superquadric'"),
     Case("touch_standoff_negative", lambda f: ["touch", "--standoff-mm", "-50"], 2,
          "--standoff-mm must be above 0"),
     Case("touch_direction_zero", lambda f: ["touch", "--direction", "0,0,0"], 2,

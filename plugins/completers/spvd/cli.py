@@ -48,9 +48,20 @@ def train(
     resume: bool = typer.Option(
         True, "--resume/--restart", help="Continue from OUT/last.safetensors if it is there."
     ),
+    distill: Path = typer.Option(
+        None,
+        "--distill",
+        parser=local_path,
+        help="Teacher checkpoint (a noise-start one, e.g. spvd-noise's): train a student"
+        " that lands in --distill-steps steps where the teacher's sampler lands.",
+    ),
+    distill_steps: int = typer.Option(
+        3, "--distill-steps", min=1, help="The distilled student's sampler steps."
+    ),
     seed: Seed = 0,
 ) -> None:
-    """Train SPVD on a generated dataset; rerun the same command to resume."""
+    """Train SPVD on a generated dataset, or distill a checkpoint into fewer steps;
+    rerun the same command to resume."""
     from tactilekit.cli.common import output_folder, positive, progress
     from tactilekit.errors import InputError
 
@@ -61,10 +72,11 @@ def train(
         from tactilekit.data.dataset import read_manifest
 
         read_manifest(data)
-    if init is not None:
-        from tactilekit.fileio import input_file
+    for ck, option in ((init, "--init checkpoint"), (distill, "--distill checkpoint")):
+        if ck is not None:
+            from tactilekit.fileio import input_file
 
-        input_file(init, "--init checkpoint")
+            input_file(ck, option)
     if prior is not None and prior not in ("", "none"):
         from tactilekit.errors import UnknownNameError
         from tactilekit.plugins import get_registry
@@ -75,6 +87,10 @@ def train(
             raise InputError(f"--prior: {exc}") from None
         if entry.name == "spvd":
             raise InputError("--prior spvd: spvd cannot be its own prior")
+    if distill is not None:  # a teacher that cannot be distilled is said before any work
+        from .train import load_teacher
+
+        load_teacher(str(distill), distill_steps, "cpu")
     output_folder(out, "--out folder")
 
     from .train import TrainOptions
@@ -86,6 +102,8 @@ def train(
         max_time=None if max_time_min is None else 60.0 * max_time_min,
         t_max=t_max,
         sampler_prior=prior,
+        distill=None if distill is None else str(distill),
+        distill_steps=distill_steps,
     )
     with progress(ui, "loss {task.fields[loss]}") as bar:
         task = bar.add_task("steps", total=None, loss="-")

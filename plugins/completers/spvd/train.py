@@ -482,7 +482,9 @@ def train(
         torch.set_num_threads(int(opts.threads))
     device = torch.device(opts.device or ("cuda" if torch.cuda.is_available() else "cpu"))
 
-    teacher = _teacher(opts, device) if opts.distill is not None else None
+    teacher = None
+    if opts.distill is not None:
+        teacher = load_teacher(opts.distill, opts.distill_steps, device)
     if teacher is not None and init is None:
         init = opts.distill
     out = Path(out_dir)
@@ -788,7 +790,7 @@ def train(
 
 
 @dataclass
-class _Teacher:
+class Teacher:
     """What distillation needs of the teacher: its network and its resolved sampler."""
 
     model: Any
@@ -800,34 +802,42 @@ class _Teacher:
     clip_x0: float
 
 
-def _teacher(opts: TrainOptions, device: Any) -> _Teacher:
-    """Load the teacher of ``opts.distill`` with its sampler resolved as the completer
-    resolves it; refuse what a trajectory from noise cannot reproduce."""
+def load_teacher(path: str | Path, steps: int, device: Any = "cpu") -> Teacher:
+    """Load a distillation teacher with its sampler resolved as the completer resolves
+    it, for a student of ``steps`` steps; refuse what a trajectory from noise cannot
+    reproduce (a prior start, guidance, DDIM noise, no fewer steps).
+
+    Raises
+    ------
+    InputError
+        The teacher or the step count cannot be distilled.
+    CheckpointError
+        The file is not a readable SPVD checkpoint.
+    """
     from .checkpoint import load_checkpoint
     from .completer import SPVDCompleter
 
-    if not 1 <= int(opts.distill_steps) <= 100:
-        raise InputError(f"distill_steps must be in 1..100, got {opts.distill_steps}")
-    comp = SPVDCompleter(opts.distill, device=str(device))
+    if not 1 <= int(steps) <= 100:
+        raise InputError(f"distill_steps must be in 1..100, got {steps}")
+    comp = SPVDCompleter(path, device=str(device))
     if comp.prior_name is not None:
         raise InputError(
-            f"the teacher {opts.distill} samples from the prior {comp.prior_name!r}; distill"
+            f"the teacher {path} samples from the prior {comp.prior_name!r}; distill"
             " a noise-start checkpoint (e.g. spvd-noise's)"
         )
     if comp.guidance != 1.0 or comp.eta != 0.0:
-        raise InputError(f"the teacher {opts.distill} samples with guidance or eta > 0")
-    if opts.distill_steps >= comp.steps:
+        raise InputError(f"the teacher {path} samples with guidance or eta > 0")
+    if steps >= comp.steps:
         raise InputError(
-            f"distill_steps ({opts.distill_steps}) must be fewer than the teacher's"
-            f" {comp.steps} steps"
+            f"distill_steps ({steps}) must be fewer than the teacher's {comp.steps} steps"
         )
     model = comp.model.eval()
     for p in model.parameters():
         p.requires_grad_(False)
-    return _Teacher(
+    return Teacher(
         model=model,
         config=comp.config,
-        sampler=dict(load_checkpoint(opts.distill).sampler),
+        sampler=dict(load_checkpoint(path).sampler),
         solver=comp.solver,
         steps=comp.steps,
         spacing=comp.spacing,
