@@ -1,4 +1,4 @@
-"""What the benchmark scripts share: wall-clock timing of a call.
+"""What the benchmark scripts share: wall-clock timing of a call, completer arms.
 
 The scripts run as ``python benchmarks/<name>.py``, which puts this folder first on
 ``sys.path``, so they import it as ``_common``.
@@ -6,6 +6,7 @@ The scripts run as ``python benchmarks/<name>.py``, which puts this folder first
 
 from __future__ import annotations
 
+import json
 import statistics
 import time
 from collections.abc import Callable
@@ -32,3 +33,18 @@ def best_time(fn: Callable[[], Any], repeats: int) -> float:
 def median_time(fn: Callable[[], Any], repeats: int, warmup: int = 0) -> float:
     """Median wall time of ``repeats`` calls of ``fn()`` after ``warmup`` untimed ones, s."""
     return float(statistics.median(wall_times(fn, repeats, warmup)))
+
+
+def parse_arm(text: str) -> tuple[str, dict]:
+    """``name[:k=v,...]`` -> (plugin name, keyword options)."""
+    name, _, rest = text.partition(":")
+    options = {}
+    for item in filter(None, rest.split(",")):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise SystemExit(f"error: arm option {item!r} is not key=value")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    return name, options

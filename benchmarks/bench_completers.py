@@ -26,25 +26,11 @@ import json
 import sys
 
 import numpy as np
+from _common import parse_arm
 
 from tactilekit.data import TactileDataset
 from tactilekit.evaluation import evaluate_completer
 from tactilekit.plugins import create
-
-
-def parse_arm(text: str) -> tuple[str, dict]:
-    """``name[:k=v,...]`` -> (plugin name, keyword options)."""
-    name, _, rest = text.partition(":")
-    options = {}
-    for item in filter(None, rest.split(",")):
-        key, eq, value = item.partition("=")
-        if not eq:
-            raise SystemExit(f"error: arm option {item!r} is not key=value")
-        try:
-            options[key] = json.loads(value)
-        except json.JSONDecodeError:
-            options[key] = value
-    return name, options
 
 
 def summarise(rows: list[dict]) -> dict:

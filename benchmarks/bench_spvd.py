@@ -42,7 +42,7 @@ import torch
 
 torch.set_flush_denormal(True)  # denormal activations once made a forward 20x slower
 
-from _common import median_time  # noqa: E402
+from _common import median_time, parse_arm  # noqa: E402
 from tactilekit_plugins.completers.spvd import SPVDCompleter  # noqa: E402
 from tactilekit_plugins.completers.spvd.checkpoint import save_checkpoint  # noqa: E402
 from tactilekit_plugins.completers.spvd.model import (  # noqa: E402
@@ -103,20 +103,28 @@ def quality(completer: SPVDCompleter, steps: list[int], k: int, seed: int) -> di
     return out
 
 
-def shipped(repeats: int, cloud_file: Path | None = None) -> dict:
+def shipped(repeats: int, cloud_file: Path | None = None, arms: list[str] | None = None) -> dict:
     """Median timings (s) of the shipped completer's samplers, interleaved, on
     ``cloud_file`` (a PLY or NPZ contact cloud, e.g. an episode's contacts.ply) or the
-    first primitive test sample."""
+    first primitive test sample; ``arms`` (``name[:key=value,...]``, spvd-like
+    completers) instead of the default's three samplers."""
     from tactilekit_plugins.completers.spvd.contacts import contact_distances
 
     from tactilekit.data import TactileDataset
+    from tactilekit.plugins import create
 
-    arms = {
-        "before: ddim 10 steps, no pull": dict(solver="ddim", steps=10, contact_sigma=0.0),
-        "default (dpm++2m, pull)": {},
-        "dpm++2m 3 steps, pull": dict(steps=3),
-    }
-    made = {k: SPVDCompleter(device="cpu", **kw) for k, kw in arms.items()}
+    if arms:
+        made = {}
+        for a in arms:
+            name, options = parse_arm(a)
+            made[a] = create("completer", name, **options)
+    else:
+        kinds = {
+            "before: ddim 10 steps, no pull": dict(solver="ddim", steps=10, contact_sigma=0.0),
+            "default (dpm++2m, pull)": {},
+            "dpm++2m 3 steps, pull": dict(steps=3),
+        }
+        made = {k: SPVDCompleter(device="cpu", **kw) for k, kw in kinds.items()}
     data = Path("data/primitives")
     if cloud_file is not None:
         from tactilekit.cloud_io import read_cloud
@@ -126,7 +134,7 @@ def shipped(repeats: int, cloud_file: Path | None = None) -> dict:
         cloud = TactileDataset(data, "test").sample(0)[0]
     else:
         cloud = sphere_patch_cloud(np.random.default_rng(0), n=400, cap=1.0)
-    times: dict[str, dict[str, list[float]]] = {k: {} for k in arms}
+    times: dict[str, dict[str, list[float]]] = {k: {} for k in made}
     for r in range(repeats + 1):
         for k, c in made.items():
             cpu = time.process_time()
@@ -163,12 +171,17 @@ def main() -> None:
     ap.add_argument("--contact-sigma", type=float, default=None, help="0: no contact pull")
     ap.add_argument("--shipped", type=int, default=0, metavar="R", help="time the shipped sampler")
     ap.add_argument("--cloud", type=Path, help="--shipped: time on this PLY/NPZ contact cloud")
+    ap.add_argument(
+        "--arm",
+        action="append",
+        help="--shipped: time this completer (name[:key=value,...], repeatable) instead",
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.shipped:
-        res = shipped(args.shipped, args.cloud)
+        res = shipped(args.shipped, args.cloud, args.arm)
         if args.json:
             print(json.dumps(res, indent=2))
             return
