@@ -3,8 +3,10 @@
 .venv/bin/python scripts/plot_train_curve.py runs/train-long/train.jsonl \
     --out docs/completion/train_curve.png
 
-The top axis gives the run's accumulated training time (hours of one CPU thread, as
-logged); the title, the steps and sample presentations.
+The top axis gives the run's training time (hours of one CPU thread since its first
+logged record); the title, the steps, sample presentations and the weights' whole
+training time (a fine-tune's or distillation's start included). A distillation run's
+panel has the teacher's validation Chamfer as a dashed line.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def plot(records: list[dict], out: str | Path, title: str | None = None) -> Path
 
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
     for key, label in (
-        ("loss", "training loss (weighted)"),
+        ("loss", "training loss (weighted; distillation: MSE to the teacher)"),
         ("val_loss", "validation loss, EMA weights"),
         ("val_loss_raw", "validation loss, training weights"),
         ("val_loss_eps", "validation plain eps MSE, EMA"),
@@ -59,11 +61,15 @@ def plot(records: list[dict], out: str | Path, title: str | None = None) -> Path
     ax1.grid(alpha=0.3)
     x, y = series("val_chamfer_mm")
     ax2.plot(x, y, "o-", ms=3, color="C3", label="EMA weights, from noise (paper's sampler)")
+    _, teacher = series("teacher_val_chamfer_mm")
+    if len(teacher):  # a distillation run: the Chamfer its student is read against
+        ax2.axhline(teacher[0], color="k", ls="--", lw=1, label="the teacher, its own steps")
     ax2.set_xlabel("optimiser step")
     ax2.set_ylabel("validation mean Chamfer, mm")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
     steps, hours = series("time")
+    hours = hours - hours[0] if len(hours) else hours  # this run's, not its init's too
     if len(steps) > 1 and steps[-1] > steps[0]:
         # Hours of training at each step, for the top axis (monotone in step).
         top = ax1.secondary_xaxis(
@@ -73,7 +79,7 @@ def plot(records: list[dict], out: str | Path, title: str | None = None) -> Path
                 lambda h: np.interp(h, hours / 3600.0, steps),
             ),
         )
-        top.set_xlabel("training time, h (1 CPU thread)")
+        top.set_xlabel("training time of this run, h (1 CPU thread)")
         span = hours[-1] / 3600.0
         step_h = 0.25 if span < 3 else (1.0 if span < 12 else 4.0)
         top.set_xticks(np.arange(0.0, span + 1e-9, step_h))
