@@ -29,6 +29,9 @@ def main() -> None:
     ap.add_argument("--prior-t", type=int, default=200)
     ap.add_argument("--contact-sigma", type=float, help="the pull's falloff (default: 0.2)")
     ap.add_argument("--contact-iterations", type=int, help="the pull's passes (default: 3)")
+    ap.add_argument(
+        "--distilled-from", help="a distilled student's teacher, as the shipped file names it"
+    )
     args = ap.parse_args()
 
     from tactilekit_plugins.completers.spvd.checkpoint import load_checkpoint, save_checkpoint
@@ -49,6 +52,12 @@ def main() -> None:
         sampler["contact_sigma"] = args.contact_sigma
     if args.contact_iterations is not None:
         sampler["contact_iterations"] = args.contact_iterations
+    # A distilled student is sampled as it was trained: its grid and its provenance stay.
+    for key in ("spacing", "teacher_steps", "distilled_from"):
+        if key in ck.sampler:
+            sampler[key] = ck.sampler[key]
+    if args.distilled_from is not None:
+        sampler["distilled_from"] = args.distilled_from
     save_checkpoint(
         args.dest, ck.model, lam=ck.lam, scale=ck.scale, step=ck.step, sampler=sampler, extra=extra
     )

@@ -18,8 +18,9 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 SHIPPED = "plugins/completers/spvd/weights/spvd-primitives.safetensors"
 # runs/ does not outlive a checkout, so a new session's run continues from the weights
-# the last one committed (the EMA of the long run) rather than from the shipped default.
-CONTINUED = "plugins/completers/spvd/weights/spvd-noise.safetensors"
+# the last one committed (the EMA of the long run, the distilled spvd-noise's teacher)
+# rather than from the shipped default.
+CONTINUED = "plugins/completers/spvd/weights/spvd-noise-teacher.safetensors"
 
 
 def main() -> None:

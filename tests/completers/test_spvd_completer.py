@@ -387,8 +387,8 @@ def test_spvd_noise_is_spvd_with_the_noise_start_weights():
     completer = create("completer", "spvd-noise")
     assert isinstance(completer, SPVDCompleter) and completer.name == "spvd-noise"
     assert completer.checkpoint_path == NOISE_CHECKPOINT
-    # the paper's sampler, from pure noise: 6 DPM-Solver++(2M) steps, no guidance
-    assert completer.prior_name is None and completer.steps == 6
+    # the paper's sampler, from pure noise, distilled into one network call, no guidance
+    assert completer.prior_name is None and completer.steps == 1
     assert completer.solver == "dpm++2m" and completer.guidance == 1.0
     # and its wider pull onto the contacts (chosen on the validation splits)
     assert (completer.contact_sigma, completer.contact_iterations) == (0.5, 10)

@@ -260,20 +260,30 @@ def test_concatenated_sources_and_bad_options():
             train(BallSource(), "/nonexistent/never", steps=1, options=TrainOptions(**bad))
 
 
-def test_the_noise_start_weights_load_and_sample_from_noise():
+def test_the_noise_start_weights_and_their_distilled_student_load_and_sample_from_noise():
+    teacher_path = ROOT / "plugins/completers/spvd/weights/spvd-noise-teacher.safetensors"
     path = ROOT / "plugins/completers/spvd/weights/spvd-noise.safetensors"
-    if not path.is_file():
+    if not (path.is_file() and teacher_path.is_file()):
         pytest.skip("no noise-start weights in this checkout")
     from tactilekit.testing import check_completer
 
-    completer = SPVDCompleter(path, device="cpu")
+    teacher = SPVDCompleter(teacher_path, device="cpu")
     # The long run's EMA weights (with the global contact code), sampled the paper's way
-    # from noise: 6 DPM-Solver++(2M) steps, no guidance (the shipped default).
-    assert completer.prior_name is None and completer.steps == 6
-    assert completer.solver == "dpm++2m" and completer.guidance == 1.0
-    assert completer.config.global_dim > 0
-    extra = json.loads(load_checkpoint(path).metadata["extra"])
+    # from noise: 6 DPM-Solver++(2M) steps, no guidance.
+    assert teacher.prior_name is None and teacher.steps == 6
+    assert teacher.solver == "dpm++2m" and teacher.guidance == 1.0
+    assert teacher.config.global_dim > 0
+    extra = json.loads(load_checkpoint(teacher_path).metadata["extra"])
     # Each session's run restarts its step count from the committed weights (runs/ does
     # not outlive a checkout); the training time is carried over and adds up.
     assert extra["weights"] == "ema" and extra["train_time"] >= 3 * 3600
+    # What ships as spvd-noise: that teacher distilled into one network call, sampled on
+    # the grid and with the pull it was trained and measured with.
+    completer = SPVDCompleter(path, device="cpu")
+    assert completer.prior_name is None and completer.steps == 1
+    assert completer.solver == "dpm++2m" and completer.spacing == "quadratic"
+    assert completer.config.to_json() == teacher.config.to_json()
+    sampler = load_checkpoint(path).sampler
+    assert sampler["distilled_from"] == teacher_path.name and sampler["teacher_steps"] == 6
+    assert json.loads(load_checkpoint(path).metadata["extra"])["train_time"] > extra["train_time"]
     check_completer(completer, n_points=256)

@@ -11,11 +11,18 @@ from typing import Any
 from tactilekit import hookimpl
 
 from .cli import tactilekit_register_commands
-from .completer import DEFAULT_CHECKPOINT, NOISE_CHECKPOINT, SPVDCompleter, SPVDNoiseCompleter
+from .completer import (
+    DEFAULT_CHECKPOINT,
+    NOISE_CHECKPOINT,
+    NOISE_TEACHER_CHECKPOINT,
+    SPVDCompleter,
+    SPVDNoiseCompleter,
+)
 
 __all__ = [
     "DEFAULT_CHECKPOINT",
     "NOISE_CHECKPOINT",
+    "NOISE_TEACHER_CHECKPOINT",
     "SPVDCompleter",
     "SPVDNoiseCompleter",
     "tactilekit_register_commands",
@@ -32,6 +39,6 @@ def tactilekit_register_completers(register: Any) -> None:
     register(
         "spvd-noise",
         SPVDNoiseCompleter,
-        "spvd with its noise-start weights: the paper's sampler from pure noise, better"
-        " beyond primitives",
+        "spvd with its noise-start weights: the paper's sampler from pure noise, distilled"
+        " to one network call; better beyond primitives",
     )

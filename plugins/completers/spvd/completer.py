@@ -20,10 +20,13 @@ from .preprocess import estimate_normals, normalization
 #: The shipped default weights, trained on simulated contacts on primitives and sampled
 #: from the superquadric fit (SDEdit): the best in the exploration loop on primitives.
 DEFAULT_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-primitives.safetensors"
-#: The noise-start weights of the ``spvd-noise`` completer: the long run's EMA, sampled
-#: the paper's way from pure noise; better on shapes beyond primitives
-#: (docs/completion.md, "The noise-start completer").
+#: The noise-start weights of the ``spvd-noise`` completer: the long run's EMA distilled
+#: into one network call from pure noise (the paper's sampler); better on shapes beyond
+#: primitives (docs/completion.md, "The noise-start completer", "Distilled").
 NOISE_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-noise.safetensors"
+#: Their teacher: the long run's EMA itself, 6 DPM-Solver++ steps from noise; what
+#: training continues from and what distillation starts from.
+NOISE_TEACHER_CHECKPOINT = Path(__file__).parent / "weights" / "spvd-noise-teacher.safetensors"
 #: DDIM steps when neither the caller nor the checkpoint says (see docs/completion.md).
 DEFAULT_STEPS = 10
 #: DPM-Solver++(2M) steps per DDIM step of the same quality (measured, docs/completion.md).
@@ -430,10 +433,12 @@ class SPVDNoiseCompleter(SPVDCompleter):
     """``spvd`` with the noise-start weights (:data:`NOISE_CHECKPOINT`) by default.
 
     The same model and options; its shipped weights sample the paper's way, from pure
-    noise (6 DPM-Solver++ steps, no prior, a wider pull onto the contacts: sigma 0.5,
-    10 passes), and are better than ``spvd``'s superquadric-seeded default on shapes
-    beyond primitives (held-out models 7.97 against 10.79 mm; 7.41 with ``pool=4``) and
-    worse inside the exploration loop on the benchmark's primitives (docs/completion.md).
+    noise, in one network call (the long run's EMA, 6 DPM-Solver++ steps, distilled into
+    one: :data:`NOISE_TEACHER_CHECKPOINT` is the teacher), then a wide pull onto the
+    contacts (sigma 0.5, 10 passes). They are better than ``spvd``'s superquadric-seeded
+    default on shapes beyond primitives (held-out models 7.57 against 10.79 mm; 7.41
+    with ``pool=4``) and worse inside the exploration loop on the benchmark's primitives
+    (docs/completion.md). More ``steps`` than the one it was distilled for are worse.
     """
 
     name = "spvd-noise"
