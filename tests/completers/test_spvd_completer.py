@@ -389,6 +389,10 @@ def test_spvd_noise_is_spvd_with_the_noise_start_weights():
     assert completer.checkpoint_path == NOISE_CHECKPOINT
     # the paper's sampler, from pure noise, distilled into one network call, no guidance
     assert completer.prior_name is None and completer.steps == 1
+    # and its teacher ships beside it (training continues from it, distillation starts)
+    from tactilekit_plugins.completers.spvd.completer import NOISE_TEACHER_CHECKPOINT
+
+    assert create("completer", "spvd-noise", checkpoint=NOISE_TEACHER_CHECKPOINT).steps == 6
     assert completer.solver == "dpm++2m" and completer.guidance == 1.0
     # and its wider pull onto the contacts (chosen on the validation splits)
     assert (completer.contact_sigma, completer.contact_iterations) == (0.5, 10)
