@@ -326,8 +326,6 @@ def distillation_loss(
     generator: torch.Generator,
     solver: str = "dpm++2m",
     spacing: str = "quadratic",
-    teacher_solver: str | None = None,
-    teacher_spacing: str | None = None,
     clip_x0: float | None = None,
     device: torch.device | str = "cpu",
 ) -> Tensor:
@@ -352,9 +350,8 @@ def distillation_loss(
     generator : torch.Generator
         The initial noise; advanced as one draw of ``shape``.
     solver, spacing : str
-        The student's sampler (what its checkpoint must name to be sampled as trained).
-    teacher_solver, teacher_spacing : str, optional
-        The teacher's; default the student's.
+        Both samplers' solver and step spacing (what the student's checkpoint must name
+        to be sampled as trained).
 
     Returns
     -------
@@ -370,8 +367,8 @@ def distillation_loss(
             generator=shared,
             device=device,
             clip_x0=clip_x0,
-            solver=teacher_solver or solver,
-            spacing=teacher_spacing or spacing,
+            solver=solver,
+            spacing=spacing,
         )
     out = sample(
         student,

@@ -485,8 +485,8 @@ def train(
     teacher = None
     if opts.distill is not None:
         teacher = load_teacher(opts.distill, opts.distill_steps, device)
-    if teacher is not None and init is None:
-        init = opts.distill
+        if init is None:
+            init = opts.distill
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     last_path, model_path = out / LAST, out / FINAL
@@ -601,18 +601,19 @@ def train(
         mse = torch.cat(per_sample)
         return float((w * mse).mean()), float(mse.mean())
 
-    def val_chamfer(path: Path = model_path, steps: int | None = None) -> float | None:
-        """Mean Chamfer (mm) of the saved weights, sampled from noise, on the fixed clouds
-        (a distilled student at its own steps, with the teacher's sampler)."""
+    def val_chamfer(comp: Any = None) -> float | None:
+        """Mean Chamfer (mm) on the fixed clouds of ``comp``, by default the saved weights
+        sampled from noise (a distilled student at its own steps, with the teacher's
+        sampler)."""
         from tactilekit.geometry.metrics import chamfer_distance
 
         from .completer import SPVDCompleter
 
         if not val[3]:
             return None
-        if steps is None:
+        if comp is None:
             steps = opts.distill_steps if teacher is not None else opts.val_steps
-        comp = SPVDCompleter(path, steps=steps, device=str(device), eta=0.0, prior="none")
+            comp = SPVDCompleter(model_path, steps=steps, device=str(device), eta=0.0, prior="none")
         d = []
         for k, (cloud, gt) in enumerate(val[3]):
             rng_k = np.random.default_rng([seed, 7, k])
@@ -647,9 +648,19 @@ def train(
     }
     sampler = {"steps": opts.sampler_steps, "eta": opts.sampler_eta, "clip_x0": opts.clip_x0}
     if teacher is not None:  # sampled as it was trained: the teacher's sampler, fewer steps
-        sampler = dict(teacher.sampler, steps=opts.distill_steps, teacher_steps=teacher.steps)
-        sampler.update(solver=teacher.solver, spacing=teacher.spacing, clip_x0=teacher.clip_x0)
-        sampler.update(eta=0.0, distilled_from=str(opts.distill))
+        sampler = {
+            "steps": opts.distill_steps,
+            "solver": teacher.solver,
+            "eta": 0.0,
+            "clip_x0": float(teacher.clip_x0),
+            "guidance": 1.0,
+            "prior": "none",
+            "contact_sigma": teacher.contact_sigma,
+            "contact_iterations": teacher.contact_iterations,
+            "teacher_steps": teacher.steps,
+            "spacing": teacher.spacing,
+            "distilled_from": str(opts.distill),
+        }
     if opts.sampler_prior is not None:
         sampler["prior"] = opts.sampler_prior
         sampler["prior_t"] = opts.t_max if opts.t_max is not None else DEFAULT_PRIOR_T
@@ -686,7 +697,7 @@ def train(
             rec.update(validate(0))
             val_loss, val_cd = rec["val_loss"], rec.get("val_chamfer_mm")
             if teacher is not None:  # the target the student's Chamfer is read against
-                rec["teacher_val_chamfer_mm"] = val_chamfer(Path(opts.distill), teacher.steps)
+                rec["teacher_val_chamfer_mm"] = val_chamfer(teacher)
         log(rec)
     n_src = len(source)
     while step < total:
@@ -726,7 +737,7 @@ def train(
                 generator=gen,
                 solver=teacher.solver,
                 spacing=teacher.spacing,
-                clip_x0=teacher.clip_x0,
+                clip_x0=float(teacher.clip_x0),
                 device=device,
             )
         else:
@@ -789,23 +800,10 @@ def train(
     )
 
 
-@dataclass
-class Teacher:
-    """What distillation needs of the teacher: its network and its resolved sampler."""
-
-    model: Any
-    config: Any
-    sampler: dict[str, Any]
-    solver: str
-    steps: int
-    spacing: str
-    clip_x0: float
-
-
-def load_teacher(path: str | Path, steps: int, device: Any = "cpu") -> Teacher:
-    """Load a distillation teacher with its sampler resolved as the completer resolves
-    it, for a student of ``steps`` steps; refuse what a trajectory from noise cannot
-    reproduce (a prior start, guidance, DDIM noise, no fewer steps).
+def load_teacher(path: str | Path, steps: int, device: Any = "cpu") -> Any:
+    """A distillation teacher for a student of ``steps`` steps: the completer of ``path``
+    (its sampler resolved as it samples, its network frozen); refuse what a trajectory
+    from noise cannot reproduce (a prior start, guidance, DDIM noise, no fewer steps).
 
     Raises
     ------
@@ -814,7 +812,6 @@ def load_teacher(path: str | Path, steps: int, device: Any = "cpu") -> Teacher:
     CheckpointError
         The file is not a readable SPVD checkpoint.
     """
-    from .checkpoint import load_checkpoint
     from .completer import SPVDCompleter
 
     if not 1 <= int(steps) <= 100:
@@ -831,18 +828,10 @@ def load_teacher(path: str | Path, steps: int, device: Any = "cpu") -> Teacher:
         raise InputError(
             f"distill_steps ({steps}) must be fewer than the teacher's {comp.steps} steps"
         )
-    model = comp.model.eval()
-    for p in model.parameters():
+    comp.model.eval()
+    for p in comp.model.parameters():
         p.requires_grad_(False)
-    return Teacher(
-        model=model,
-        config=comp.config,
-        sampler=dict(load_checkpoint(path).sampler),
-        solver=comp.solver,
-        steps=comp.steps,
-        spacing=comp.spacing,
-        clip_x0=float(comp.clip_x0),
-    )
+    return comp
 
 
 def _extra(ck: Any) -> dict[str, Any]:
