@@ -59,6 +59,13 @@ def main() -> None:
     )
     ap.add_argument("--distill-steps", type=int, default=3)
     ap.add_argument(
+        "--tune-sampler",
+        action="store_true",
+        help="fine-tune --init's own few-step sampler on the Chamfer distance to the true"
+        " surfaces instead (its sampler ships unchanged)",
+    )
+    ap.add_argument("--contact-weight", type=float, default=1.0)
+    ap.add_argument(
         "--global-dim",
         type=int,
         default=128,
@@ -88,6 +95,8 @@ def main() -> None:
         device="cpu",
         distill=args.distill,
         distill_steps=args.distill_steps,
+        tune_sampler=args.tune_sampler,
+        contact_weight=args.contact_weight,
     )
 
     def progress(rec: dict) -> None:

@@ -58,10 +58,22 @@ def train(
     distill_steps: int = typer.Option(
         3, "--distill-steps", min=1, help="The distilled student's sampler steps."
     ),
+    tune_sampler: bool = typer.Option(
+        False,
+        "--tune-sampler",
+        help="Fine-tune --init's own few-step sampler from noise on the Chamfer distance"
+        " to the true surfaces (for a distilled checkpoint) instead of the denoising loss.",
+    ),
+    contact_weight: float = typer.Option(
+        1.0,
+        "--contact-weight",
+        min=0.0,
+        help="With --tune-sampler: weight of the contacts' distance to the sample.",
+    ),
     seed: Seed = 0,
 ) -> None:
-    """Train SPVD on a generated dataset, or distill a checkpoint into fewer steps;
-    rerun the same command to resume."""
+    """Train SPVD on a generated dataset, distill a checkpoint into fewer steps, or tune
+    a few-step sampler on the true surfaces; rerun the same command to resume."""
     from tactilekit.cli.common import output_folder, positive, progress
     from tactilekit.errors import InputError
 
@@ -91,6 +103,17 @@ def train(
         from .train import load_teacher
 
         load_teacher(str(distill), distill_steps, "cpu")
+    if tune_sampler:
+        from .train import LAST
+
+        if distill is not None:
+            raise InputError("--tune-sampler and --distill are two objectives: choose one")
+        if init is None and not (resume and (out / LAST).exists()):
+            raise InputError("--tune-sampler tunes a checkpoint's sampler: give --init")
+        if init is not None:
+            from .train import noise_sampler
+
+            noise_sampler(str(init), "--init checkpoint", "tune", "cpu")
     output_folder(out, "--out folder")
 
     from .train import TrainOptions
@@ -104,6 +127,8 @@ def train(
         sampler_prior=prior,
         distill=None if distill is None else str(distill),
         distill_steps=distill_steps,
+        tune_sampler=tune_sampler,
+        contact_weight=contact_weight,
     )
     with progress(ui, "loss {task.fields[loss]}") as bar:
         task = bar.add_task("steps", total=None, loss="-")

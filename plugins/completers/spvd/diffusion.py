@@ -382,3 +382,54 @@ def distillation_loss(
         spacing=spacing,
     )
     return ((out - target) ** 2).mean()
+
+
+def surface_loss(
+    samples: Tensor,
+    targets: Tensor,
+    contacts: Tensor | None = None,
+    contact_batch: Tensor | None = None,
+    contact_weight: float = 0.0,
+    weights: Tensor | None = None,
+    eps: float = 1e-8,
+) -> Tensor:
+    """The sample's distance to the true surface: what a completion is judged by.
+
+    The symmetric Chamfer distance of the evaluation (the mean of the two mean
+    nearest-neighbour distances, not squared) between each sample and its target
+    points, averaged over the batch, plus ``contact_weight`` times the mean distance
+    from each contact to its nearest sampled point (the surface must pass through what
+    was measured; nothing pulls the other points towards the contacts).
+
+    Parameters
+    ----------
+    samples, targets : (B, N, 3) float32
+        Normalised sample and true surface points.
+    contacts : (M, 3) float32, optional
+        Normalised contacts of all samples, ``contact_batch (M,) int64`` naming each
+        one's sample.
+    contact_weight : float
+    weights : (B,) float32, optional
+        Each sample's weight in the batch mean (default equal).
+    eps : float
+        Keeps the square root's gradient finite at zero distance.
+
+    Returns
+    -------
+    loss : () float32
+    """
+    d = (torch.cdist(samples, targets) ** 2 + eps).sqrt()
+    per = 0.5 * (d.min(2).values.mean(1) + d.min(1).values.mean(1))
+    if contact_weight > 0 and contacts is not None:
+        to_contacts = []
+        for b in range(samples.shape[0]):
+            c = contacts[contact_batch == b]
+            if len(c):
+                dc = (torch.cdist(c[None], samples[b : b + 1])[0] ** 2 + eps).sqrt()
+                to_contacts.append(dc.min(1).values.mean())
+            else:  # a sample whose contacts were all dropped has nothing to pass through
+                to_contacts.append(per.new_zeros(()))
+        per = per + contact_weight * torch.stack(to_contacts)
+    if weights is None:
+        return per.mean()
+    return (per * weights).mean()

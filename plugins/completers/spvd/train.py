@@ -120,6 +120,17 @@ class TrainOptions:
         the student as it ships.
     distill_steps : int
         The student's steps.
+    tune_sampler : bool
+        Fine-tune the few-step sampler of ``init`` (or of the resumed run) on the true
+        surfaces instead of the denoising loss: each step samples from noise with the
+        checkpoint's own sampler, gradients through every network call, and the loss
+        is :func:`~.diffusion.surface_loss`, the evaluation's Chamfer distance to the
+        target points plus ``contact_weight`` times the contacts' distance to the
+        sample. The sampler must be a trajectory from noise (no prior, guidance or
+        DDIM noise) and ships unchanged; ``cond_drop``, ``loss_weight`` and ``t_max``
+        do not apply. Cheap only for a sampler of 1-2 steps (a distilled one).
+    contact_weight : float
+        Weight of the contacts' term under ``tune_sampler``.
     """
 
     n_points: int = 2048
@@ -153,6 +164,8 @@ class TrainOptions:
     val_steps: int = 10
     distill: str | None = None
     distill_steps: int = 3
+    tune_sampler: bool = False
+    contact_weight: float = 1.0
 
 
 @dataclass
@@ -273,6 +286,9 @@ def make_example(
         Normalised target points.
     cond_points : (m, 3) float32
     cond_normals : (m, 3) float32
+    scale : float
+        Metres per normalised unit (what weighs the sample's error as the evaluation
+        does, in metres).
     """
     if opts.truncate and len(cloud) > 2:
         cloud = cloud.truncate(float(rng.integers(0, 10)) / 10)
@@ -302,11 +318,12 @@ def make_example(
     cp = (pts - mean) / scale
     if not (np.isfinite(x0).all() and np.isfinite(cp).all()):
         return None
-    return x0.astype(np.float32), cp.astype(np.float32), nrm.astype(np.float32)
+    return x0.astype(np.float32), cp.astype(np.float32), nrm.astype(np.float32), float(scale)
 
 
-def collate(examples: list[tuple[np.ndarray, np.ndarray, np.ndarray]], device: Any):
-    """Stack examples: ``x0 (B, N, 3)``, contacts ``(M, 3)``, normals, batch ``(M,)``."""
+def collate(examples: list[tuple], device: Any):
+    """Stack examples (of :func:`make_example`): ``x0 (B, N, 3)``, contacts ``(M, 3)``,
+    normals, batch ``(M,)``."""
     import torch
 
     x0 = torch.as_tensor(np.stack([e[0] for e in examples]), device=device)
@@ -452,6 +469,8 @@ def train(
         Schedule,
         distillation_loss,
         loss_weights,
+        sample,
+        surface_loss,
         training_loss,
     )
     from .model import SPVDConfig, SPVDUNet
@@ -482,6 +501,10 @@ def train(
         torch.set_num_threads(int(opts.threads))
     device = torch.device(opts.device or ("cuda" if torch.cuda.is_available() else "cpu"))
 
+    if opts.tune_sampler and opts.distill is not None:
+        raise InputError("tune_sampler and distill are two objectives: choose one")
+    if opts.contact_weight < 0:
+        raise InputError(f"contact_weight must be >= 0, got {opts.contact_weight}")
     teacher = None
     if opts.distill is not None:
         teacher = load_teacher(opts.distill, opts.distill_steps, device)
@@ -521,6 +544,13 @@ def train(
         with torch.random.fork_rng(devices=[]):  # the initial weights follow the seed
             torch.manual_seed(seed)
             model = SPVDUNet(config or SPVDConfig()).to(device)
+    tuned = None  # the sampler tune_sampler trains through: the start's own
+    if opts.tune_sampler:
+        tuned_from = last_path if start else init
+        if tuned_from is None:
+            raise InputError("tune_sampler fine-tunes a checkpoint's sampler: give init")
+        tuned = noise_sampler(tuned_from, "checkpoint", "tune", device)
+        tuned_sampler = dict(ck.sampler)
     if teacher is not None and model.config.to_json() != teacher.config.to_json():
         raise CheckpointError(
             f"the student's architecture differs from the teacher's ({opts.distill})"
@@ -613,6 +643,8 @@ def train(
             return None
         if comp is None:
             steps = opts.distill_steps if teacher is not None else opts.val_steps
+            if tuned is not None:
+                steps = tuned.steps
             comp = SPVDCompleter(model_path, steps=steps, device=str(device), eta=0.0, prior="none")
         d = []
         for k, (cloud, gt) in enumerate(val[3]):
@@ -661,6 +693,8 @@ def train(
             "spacing": teacher.spacing,
             "distilled_from": str(opts.distill),
         }
+    if tuned is not None:  # trained through it, so sampled with it
+        sampler = tuned_sampler
     if opts.sampler_prior is not None:
         sampler["prior"] = opts.sampler_prior
         sampler["prior_t"] = opts.t_max if opts.t_max is not None else DEFAULT_PRIOR_T
@@ -715,7 +749,7 @@ def train(
         for group in optimizer.param_groups:
             group["lr"] = cur_lr
 
-        if opts.cond_drop > 0 and teacher is None:
+        if opts.cond_drop > 0 and teacher is None and tuned is None:
             drop = np.random.default_rng([seed, 2, step]).random(batch_size) < opts.cond_drop
             cp, cn, cb = drop_condition(cp, cn, cb, drop)
 
@@ -740,6 +774,22 @@ def train(
                 clip_x0=float(teacher.clip_x0),
                 device=device,
             )
+        elif tuned is not None:
+            out = sample(
+                denoise,
+                schedule,
+                tuple(x0.shape),
+                steps=tuned.steps,
+                generator=gen,
+                device=device,
+                clip_x0=float(tuned.clip_x0),
+                solver=tuned.solver,
+                spacing=tuned.spacing,
+            )
+            # Each sample's error weighed in metres, as the evaluation's mean is, but
+            # the loss kept near one normalised unit.
+            size = torch.as_tensor([e[3] for e in exs], dtype=out.dtype, device=device)
+            loss = surface_loss(out, x0, cp, cb, opts.contact_weight, size / size.mean())
         else:
             loss = training_loss(
                 denoise,
@@ -812,18 +862,9 @@ def load_teacher(path: str | Path, steps: int, device: Any = "cpu") -> Any:
     CheckpointError
         The file is not a readable SPVD checkpoint.
     """
-    from .completer import SPVDCompleter
-
     if not 1 <= int(steps) <= 100:
         raise InputError(f"distill_steps must be in 1..100, got {steps}")
-    comp = SPVDCompleter(path, device=str(device))
-    if comp.prior_name is not None:
-        raise InputError(
-            f"the teacher {path} samples from the prior {comp.prior_name!r}; distill"
-            " a noise-start checkpoint (e.g. spvd-noise's)"
-        )
-    if comp.guidance != 1.0 or comp.eta != 0.0:
-        raise InputError(f"the teacher {path} samples with guidance or eta > 0")
+    comp = noise_sampler(path, "teacher", "distill", device)
     if steps >= comp.steps:
         raise InputError(
             f"distill_steps ({steps}) must be fewer than the teacher's {comp.steps} steps"
@@ -831,6 +872,31 @@ def load_teacher(path: str | Path, steps: int, device: Any = "cpu") -> Any:
     comp.model.eval()
     for p in comp.model.parameters():
         p.requires_grad_(False)
+    return comp
+
+
+def noise_sampler(path: str | Path, role: str, action: str, device: Any = "cpu") -> Any:
+    """The completer of ``path`` when its sampler is a deterministic trajectory from
+    noise, one network call per step (what distillation and ``tune_sampler`` train
+    through); ``role`` and ``action`` word the refusal ("teacher", "distill").
+
+    Raises
+    ------
+    InputError
+        The sampler starts from a prior, uses guidance or DDIM noise.
+    CheckpointError
+        The file is not a readable SPVD checkpoint.
+    """
+    from .completer import SPVDCompleter
+
+    comp = SPVDCompleter(path, device=str(device))
+    if comp.prior_name is not None:
+        raise InputError(
+            f"the {role} {path} samples from the prior {comp.prior_name!r}; {action}"
+            " a noise-start checkpoint (e.g. spvd-noise's)"
+        )
+    if comp.guidance != 1.0 or comp.eta != 0.0:
+        raise InputError(f"the {role} {path} samples with guidance or eta > 0")
     return comp
 
 

@@ -1,0 +1,86 @@
+"""Tuning a few-step sampler on the true surfaces (``TrainOptions.tune_sampler``)."""
+
+import numpy as np
+import pytest
+import torch
+from _spvd_quick import QUICK_RECIPE, TINY, BallSource
+from tactilekit_plugins.completers.spvd import SPVDCompleter
+from tactilekit_plugins.completers.spvd.checkpoint import load_checkpoint, save_checkpoint
+from tactilekit_plugins.completers.spvd.diffusion import surface_loss
+from tactilekit_plugins.completers.spvd.model import SPVDUNet
+from tactilekit_plugins.completers.spvd.train import TrainOptions, train
+
+from tactilekit.errors import InputError
+from tactilekit.geometry.metrics import chamfer_distance
+
+ONE_STEP = {"steps": 1, "solver": "dpm++2m", "spacing": "quadratic", "eta": 0.0, "clip_x0": 8.0}
+QUICK = dict(QUICK_RECIPE, log_every=1, val_every=0)
+
+
+def start_file(tmp_path, sampler=None):
+    torch.manual_seed(0)
+    return save_checkpoint(
+        tmp_path / "start.safetensors", SPVDUNet(TINY), lam=1.0, sampler=sampler or ONE_STEP
+    )
+
+
+def test_the_loss_is_the_evaluations_chamfer_plus_the_contacts_distance():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(2, 300, 3))
+    x, y = torch.tensor(a[None], dtype=torch.float32), torch.tensor(b[None], dtype=torch.float32)
+    assert float(surface_loss(x, y)) == pytest.approx(chamfer_distance(a, b), rel=1e-5)
+    assert float(surface_loss(x, x)) == pytest.approx(0.0, abs=1e-3)
+    # Contacts on the sample cost nothing; contacts 0.5 off every sampled point cost 0.5 w.
+    on, batch = x[0, :20], torch.zeros(20, dtype=torch.long)
+    assert float(surface_loss(x, x, on, batch, 2.0)) == pytest.approx(0.0, abs=1e-3)
+    far = torch.full((1, 3), 100.0)
+    off = torch.tensor([[100.5, 100.0, 100.0]])
+    loss = surface_loss(far[None], far[None], off, torch.zeros(1, dtype=torch.long), 2.0)
+    assert float(loss) == pytest.approx(1.0, abs=1e-3)
+    # Weights weigh each sample's term in the mean.
+    pair = torch.cat([x, x + 1.0]), torch.cat([x, x])
+    w = torch.tensor([0.0, 2.0])
+    assert float(surface_loss(*pair, weights=w)) == pytest.approx(
+        float(surface_loss(pair[0][1:], pair[1][1:])), rel=1e-5
+    )
+
+
+def test_tuning_brings_the_one_step_sample_to_the_surface_and_keeps_its_sampler(tmp_path):
+    path = start_file(tmp_path)
+    source = BallSource(8)
+    rng = np.random.default_rng(0)
+
+    def chamfer(ck):
+        comp = SPVDCompleter(ck, device="cpu")
+        return np.mean(
+            [
+                chamfer_distance(comp.complete(c, 64, rng=np.random.default_rng(k)).points, g)
+                for k, (c, g, _) in enumerate(source.get(i, rng) for i in range(4))
+            ]
+        )
+
+    opts = TrainOptions(**QUICK, tune_sampler=True, ema_decay=0.0)
+    result = train(
+        source, tmp_path / "tuned", steps=80, batch_size=4, lr=3e-3, options=opts, init=path
+    )
+    assert result.finished
+    assert chamfer(result.model_path) < 0.7 * chamfer(path)
+    tuned = load_checkpoint(result.model_path)
+    assert tuned.sampler == ONE_STEP
+    comp = SPVDCompleter(result.model_path)
+    assert (comp.steps, comp.solver, comp.prior_name) == (1, "dpm++2m", None)
+
+
+def test_what_cannot_be_tuned_is_refused(tmp_path):
+    with pytest.raises(InputError, match="give init"):
+        train(
+            BallSource(), tmp_path / "a", steps=1, options=TrainOptions(**QUICK, tune_sampler=True)
+        )
+    prior = start_file(tmp_path, dict(ONE_STEP, prior="superquadric", prior_t=200))
+    with pytest.raises(InputError, match="prior"):
+        opts = TrainOptions(**QUICK, tune_sampler=True)
+        train(BallSource(), tmp_path / "b", steps=1, options=opts, init=prior)
+    path = start_file(tmp_path)
+    with pytest.raises(InputError, match="choose one"):
+        opts = TrainOptions(**QUICK, tune_sampler=True, distill=str(path))
+        train(BallSource(), tmp_path / "c", steps=1, options=opts, init=path)
