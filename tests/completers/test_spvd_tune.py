@@ -59,11 +59,16 @@ def test_tuning_brings_the_one_step_sample_to_the_surface_and_keeps_its_sampler(
             ]
         )
 
-    opts = TrainOptions(**QUICK, tune_sampler=True, ema_decay=0.0)
+    opts = TrainOptions(
+        **dict(QUICK, val_every=40, val_samples=4, val_chamfer_samples=2),
+        tune_sampler=True,
+        ema_decay=0.0,
+    )
     result = train(
         source, tmp_path / "tuned", steps=80, batch_size=4, lr=3e-3, options=opts, init=path
     )
-    assert result.finished
+    assert result.finished and result.val_chamfer_mm is not None
+    assert (tmp_path / "tuned" / "best.safetensors").exists()
     assert chamfer(result.model_path) < 0.7 * chamfer(path)
     tuned = load_checkpoint(result.model_path)
     assert tuned.sampler == ONE_STEP

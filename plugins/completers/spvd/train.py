@@ -775,7 +775,7 @@ def train(
                 device=device,
             )
         elif tuned is not None:
-            out = sample(
+            drawn = sample(
                 denoise,
                 schedule,
                 tuple(x0.shape),
@@ -788,8 +788,8 @@ def train(
             )
             # Each sample's error weighed in metres, as the evaluation's mean is, but
             # the loss kept near one normalised unit.
-            size = torch.as_tensor([e[3] for e in exs], dtype=out.dtype, device=device)
-            loss = surface_loss(out, x0, cp, cb, opts.contact_weight, size / size.mean())
+            size = torch.as_tensor([e[3] for e in exs], dtype=drawn.dtype, device=device)
+            loss = surface_loss(drawn, x0, cp, cb, opts.contact_weight, size / size.mean())
         else:
             loss = training_loss(
                 denoise,
