@@ -42,7 +42,7 @@ def plot(records: list[dict], out: str | Path, title: str | None = None) -> Path
 
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
     for key, label in (
-        ("loss", "training loss (weighted; distillation: MSE to the teacher)"),
+        ("loss", "training loss (the run's objective)"),
         ("val_loss", "validation loss, EMA weights"),
         ("val_loss_raw", "validation loss, training weights"),
         ("val_loss_eps", "validation plain eps MSE, EMA"),
