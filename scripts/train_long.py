@@ -66,6 +66,12 @@ def main() -> None:
     )
     ap.add_argument("--contact-weight", type=float, default=1.0)
     ap.add_argument(
+        "--density-weight",
+        type=float,
+        default=0.0,
+        help="with --tune-sampler: weight of the density-aware Chamfer term",
+    )
+    ap.add_argument(
         "--global-dim",
         type=int,
         default=128,
@@ -97,6 +103,7 @@ def main() -> None:
         distill_steps=args.distill_steps,
         tune_sampler=args.tune_sampler,
         contact_weight=args.contact_weight,
+        density_weight=args.density_weight,
     )
 
     def progress(rec: dict) -> None:

@@ -89,3 +89,18 @@ def test_what_cannot_be_tuned_is_refused(tmp_path):
     with pytest.raises(InputError, match="choose one"):
         opts = TrainOptions(**QUICK, tune_sampler=True, distill=str(path))
         train(BallSource(), tmp_path / "c", steps=1, options=opts, init=path)
+
+
+def test_the_density_term_costs_points_piled_on_one_patch_that_the_plain_chamfer_rewards():
+    torch.manual_seed(0)
+    truth = torch.nn.functional.normalize(torch.randn(1, 500, 3), dim=2)
+    spread = torch.nn.functional.normalize(torch.randn(1, 500, 3), dim=2)
+    piled = spread.clone()  # half the points on five true points, as on a measured patch
+    piled[0, :250] = truth[0, :5].repeat(50, 1) + 0.001 * torch.randn(250, 3)
+    assert float(surface_loss(piled, truth)) < float(surface_loss(spread, truth))
+
+    def density(x):
+        return float(surface_loss(x, truth, density_weight=1.0) - surface_loss(x, truth))
+
+    assert density(piled) > density(spread) + 0.03
+    assert density(truth) == pytest.approx(0.0, abs=5e-3)  # each point its own neighbour

@@ -391,6 +391,8 @@ def surface_loss(
     contact_batch: Tensor | None = None,
     contact_weight: float = 0.0,
     weights: Tensor | None = None,
+    density_weight: float = 0.0,
+    density_alpha: float = 20.0,
     eps: float = 1e-8,
 ) -> Tensor:
     """The sample's distance to the true surface: what a completion is judged by.
@@ -411,6 +413,14 @@ def surface_loss(
     contact_weight : float
     weights : (B,) float32, optional
         Each sample's weight in the batch mean (default equal).
+    density_weight, density_alpha : float
+        Weight and sharpness (per normalised unit) of a density-aware Chamfer term
+        (Wu et al. 2021): each point's closeness ``exp(-alpha d)`` to its nearest
+        neighbour in the other set is shared among all the points that chose that
+        neighbour, so piling many sampled points onto one measured patch earns no
+        more than one point there, and a true point whose nearest sampled point also
+        serves many others counts as poorly covered. The plain Chamfer rewards that
+        piling (the points near the contacts are the surest).
     eps : float
         Keeps the square root's gradient finite at zero distance.
 
@@ -420,6 +430,9 @@ def surface_loss(
     """
     d = (torch.cdist(samples, targets) ** 2 + eps).sqrt()
     per = 0.5 * (d.min(2).values.mean(1) + d.min(1).values.mean(1))
+    if density_weight > 0:
+        dcd = 0.5 * (_shared_closeness(d, density_alpha) + _shared_closeness(d.mT, density_alpha))
+        per = per + density_weight * dcd
     if contact_weight > 0 and contacts is not None:
         to_contacts = []
         for b in range(samples.shape[0]):
@@ -433,3 +446,14 @@ def surface_loss(
     if weights is None:
         return per.mean()
     return (per * weights).mean()
+
+
+def _shared_closeness(d: Tensor, alpha: float) -> Tensor:
+    """One side of the density-aware Chamfer distance: ``d (B, N, M)`` from the N points
+    of one set to the M of the other; per batch element, the mean over the N points of
+    ``1 - exp(-alpha d_nn) / n``, n the number of the N points sharing that neighbour."""
+    nn = d.min(2)
+    counts = torch.zeros(d.shape[0], d.shape[2], dtype=d.dtype, device=d.device)
+    counts.scatter_add_(1, nn.indices, torch.ones_like(nn.values))
+    shared = counts.gather(1, nn.indices)
+    return (1.0 - torch.exp(-alpha * nn.values) / shared).mean(1)

@@ -131,6 +131,10 @@ class TrainOptions:
         do not apply. Cheap only for a sampler of 1-2 steps (a distilled one).
     contact_weight : float
         Weight of the contacts' term under ``tune_sampler``.
+    density_weight : float
+        Weight of the density-aware Chamfer term under ``tune_sampler``
+        (:func:`~.diffusion.surface_loss`): the plain Chamfer alone teaches the sampler to
+        pile its points onto the measured patches.
     """
 
     n_points: int = 2048
@@ -166,6 +170,7 @@ class TrainOptions:
     distill_steps: int = 3
     tune_sampler: bool = False
     contact_weight: float = 1.0
+    density_weight: float = 0.0
 
 
 @dataclass
@@ -503,8 +508,9 @@ def train(
 
     if opts.tune_sampler and opts.distill is not None:
         raise InputError("tune_sampler and distill are two objectives: choose one")
-    if opts.contact_weight < 0:
-        raise InputError(f"contact_weight must be >= 0, got {opts.contact_weight}")
+    for name in ("contact_weight", "density_weight"):
+        if getattr(opts, name) < 0:
+            raise InputError(f"{name} must be >= 0, got {getattr(opts, name)}")
     teacher = None
     if opts.distill is not None:
         teacher = load_teacher(opts.distill, opts.distill_steps, device)
@@ -789,7 +795,15 @@ def train(
             # Each sample's error weighed in metres, as the evaluation's mean is, but
             # the loss kept near one normalised unit.
             size = torch.as_tensor([e[3] for e in exs], dtype=drawn.dtype, device=device)
-            loss = surface_loss(drawn, x0, cp, cb, opts.contact_weight, size / size.mean())
+            loss = surface_loss(
+                drawn,
+                x0,
+                cp,
+                cb,
+                opts.contact_weight,
+                size / size.mean(),
+                density_weight=opts.density_weight,
+            )
         else:
             loss = training_loss(
                 denoise,
