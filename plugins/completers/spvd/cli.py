@@ -70,6 +70,13 @@ def train(
         min=0.0,
         help="With --tune-sampler: weight of the contacts' distance to the sample.",
     ),
+    density_weight: float = typer.Option(
+        0.0,
+        "--density-weight",
+        min=0.0,
+        help="With --tune-sampler: weight of a density-aware Chamfer term, which keeps"
+        " the sample from piling its points onto the measured patches.",
+    ),
     seed: Seed = 0,
 ) -> None:
     """Train SPVD on a generated dataset, distill a checkpoint into fewer steps, or tune
@@ -129,6 +136,7 @@ def train(
         distill_steps=distill_steps,
         tune_sampler=tune_sampler,
         contact_weight=contact_weight,
+        density_weight=density_weight,
     )
     with progress(ui, "loss {task.fields[loss]}") as bar:
         task = bar.add_task("steps", total=None, loss="-")
