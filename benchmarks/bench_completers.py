@@ -7,7 +7,9 @@ same samples (``tactilekit.evaluation.sample_order``: spread over records and
 truncation levels) and the same seed. For each dataset it prints, per arm, the mean
 Chamfer (mm) over all samples, at truncation >= 50 %, per category (a broad dataset's
 families, the held-out models), the F-score at 5 mm, the median completion time (with
-``--contacts`` the mean distance from the contacts to the belief's mesh), and
+``--contacts`` the mean distance from the contacts to the belief's mesh, and the piling:
+how much more densely the belief covers the measured patches than the true surface
+does, 1 for an even cover), and
 each arm's Chamfer as a ratio to the first arm's (compared within one run).
 
     OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_completers.py \\
@@ -49,6 +51,9 @@ def summarise(rows: list[dict]) -> dict:
         "time_s": float(np.median([r["time_s"] for r in rows])) if rows else float("nan"),
         "contact_mesh_mm": mean(rows, "contact_mesh_mm")
         if rows and "contact_mesh_mm" in rows[0]
+        else None,
+        "piling": float(np.nanmean([r["piling"] for r in rows]))
+        if rows and "piling" in rows[0]
         else None,
         "per_category": {
             c: mean([r for r in rows if r["category"] == c], "chamfer_mm") for c in cats
@@ -95,18 +100,20 @@ def main() -> None:
         cats = sorted({c for r in res.values() for c in r["per_category"]})
         print(f"\n{data} ({args.split}, {next(iter(res.values()))['n']} samples)")
         print(
-            "| arm | Chamfer mm | x first | trunc >= 50 % | F@5mm | time s | contacts mm | "
+            "| arm | Chamfer mm | x first | trunc >= 50 % | F@5mm | time s | contacts mm"
+            + " | piling | "
             + " | ".join(cats)
             + " |"
         )
-        print("|---" * (7 + len(cats)) + "|")
+        print("|---" * (8 + len(cats)) + "|")
         for label, r in res.items():
             cells = [f"{r['per_category'].get(c, float('nan')):.2f}" for c in cats]
             to_mesh = "-" if r["contact_mesh_mm"] is None else f"{r['contact_mesh_mm']:.2f}"
+            piled = "-" if r["piling"] is None else f"{r['piling']:.2f}"
             print(
                 f"| {label} | {r['chamfer_mm']:.2f} | {r['chamfer_mm'] / ref:.2f} |"
                 f" {r['chamfer_sparse_mm']:.2f} | {r['fscore']:.3f} | {r['time_s']:.2f} |"
-                f" {to_mesh} | " + " | ".join(cells) + " |"
+                f" {to_mesh} | {piled} | " + " | ".join(cells) + " |"
             )
 
 

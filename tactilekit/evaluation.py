@@ -32,6 +32,36 @@ def sample_order(dataset: TactileDataset, limit: int | None = None) -> np.ndarra
     return ((k * len(dataset.records)) // n) * levels + k % levels
 
 
+#: How near a contact a point must be to count as on a measured patch (``piling``), m.
+PILING_RADIUS = 0.002
+
+
+def piling(points: np.ndarray, truth: np.ndarray, contacts: np.ndarray) -> float:
+    """How much more densely ``points`` cover the measured patches than the truth does.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+        A belief, metres.
+    truth : (m, 3) float64
+        Points spread over the true surface.
+    contacts : (k, 3) float64
+
+    Returns
+    -------
+    ratio : float
+        The fraction of ``points`` within :data:`PILING_RADIUS` of a contact over the
+        same fraction of ``truth`` (nan when no true point is that near).
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(np.asarray(contacts, np.float64))
+    near = [
+        np.mean(tree.query(np.asarray(p, np.float64))[0] < PILING_RADIUS) for p in (points, truth)
+    ]
+    return float(near[0] / near[1]) if near[1] > 0 else float("nan")
+
+
 def evaluate_completer(
     completer: Completer,
     dataset: TactileDataset,
@@ -50,7 +80,11 @@ def evaluate_completer(
     :meth:`~tactilekit.interfaces.Completer.complete` call). With ``contacts_to_mesh``
     each row also has ``contact_mesh_mm``, the mean distance from the sample's contacts
     to the belief's surface mesh (:func:`tactilekit.export.belief_mesh`, what
-    ``--mesh`` writes): how closely the belief honours what was measured. With a ``skipped`` list, a
+    ``--mesh`` writes): how closely the belief honours what was measured, and
+    ``piling``, the fraction of the belief's points within :data:`PILING_RADIUS` of a
+    contact over the same fraction of the true surface's points (1: the belief covers
+    the measured patches as densely as the rest; a completer that piles its points onto
+    what was measured, close to copying it, scores several). With a ``skipped`` list, a
     sample the completer refuses as input (too few distinct contacts) is appended to it
     as ``{"record", "category", "truncation", "reason"}`` instead of ending the run.
     """
@@ -85,6 +119,7 @@ def evaluate_completer(
             mesh = belief_mesh(belief.points, belief_normals(belief))
             _, dist, _ = mesh.nearest.on_surface(cloud.points)
             extra["contact_mesh_mm"] = 1000.0 * float(np.mean(dist))
+            extra["piling"] = piling(belief.points, gt, cloud.points)
         rows.append(
             {
                 "record": int(rec.mesh_id),

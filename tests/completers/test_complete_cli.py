@@ -140,3 +140,18 @@ def test_evaluation_measures_the_contacts_distance_to_the_belief_mesh(tiny_datas
 
     off = evaluate_completer(Outward(), ds, **kw)
     assert all(4.0 < r["contact_mesh_mm"] < 6.0 for r in off)
+
+
+def test_piling_says_how_much_more_densely_a_belief_covers_the_measured_patches():
+    from tactilekit.evaluation import piling
+
+    rng = np.random.default_rng(0)
+    sphere = rng.normal(size=(4000, 3))
+    sphere = 0.05 * sphere / np.linalg.norm(sphere, axis=1, keepdims=True)
+    contacts = sphere[sphere[:, 2] > 0.045]  # a measured cap
+    even = sphere[rng.permutation(4000)[:2000]]
+    assert piling(even, sphere, contacts) == pytest.approx(1.0, abs=0.15)
+    piled = even.copy()  # a quarter of the points moved onto the cap
+    piled[:500] = contacts[rng.integers(len(contacts), size=500)]
+    assert piling(piled, sphere, contacts) > 3.0
+    assert np.isnan(piling(even, sphere, contacts + 1.0))  # no true point near them
