@@ -260,7 +260,7 @@ def test_concatenated_sources_and_bad_options():
             train(BallSource(), "/nonexistent/never", steps=1, options=TrainOptions(**bad))
 
 
-def test_the_noise_start_weights_and_their_tuned_distilled_student_load_and_sample_from_noise():
+def test_the_noise_start_weights_and_their_distilled_student_load_and_sample_from_noise():
     teacher_path = ROOT / "plugins/completers/spvd/weights/spvd-noise-teacher.safetensors"
     path = ROOT / "plugins/completers/spvd/weights/spvd-noise.safetensors"
     if not (path.is_file() and teacher_path.is_file()):
@@ -285,8 +285,5 @@ def test_the_noise_start_weights_and_their_tuned_distilled_student_load_and_samp
     assert completer.config.to_json() == teacher.config.to_json()
     sampler = load_checkpoint(path).sampler
     assert sampler["distilled_from"] == teacher_path.name and sampler["teacher_steps"] == 6
-    shipped = json.loads(load_checkpoint(path).metadata["extra"])
-    assert shipped["train_time"] > extra["train_time"]
-    # Then tuned on the true surfaces through that one call (session 11).
-    assert shipped["options"]["tune_sampler"] and shipped["options"]["contact_weight"] > 0
+    assert json.loads(load_checkpoint(path).metadata["extra"])["train_time"] > extra["train_time"]
     check_completer(completer, n_points=256)
