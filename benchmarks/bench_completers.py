@@ -6,7 +6,9 @@ JSON when they can be, else kept as strings), e.g. ``superquadric``, ``gpis`` or
 same samples (``tactilekit.evaluation.sample_order``: spread over records and
 truncation levels) and the same seed. For each dataset it prints, per arm, the mean
 Chamfer (mm) over all samples, at truncation >= 50 %, per category (a broad dataset's
-families, the held-out models), the F-score at 5 mm, the median completion time (with
+families, the held-out models), the F-score at 5 mm and its recall (the fraction of the
+true surface within 5 mm of the belief: what piling points onto the contacts does not
+raise), the median completion time (with
 ``--contacts`` the mean distance from the contacts to the belief's mesh, and the piling:
 how much more densely the belief covers the measured patches than the true surface
 does, 1 for an even cover), and
@@ -48,6 +50,7 @@ def summarise(rows: list[dict]) -> dict:
         "chamfer_mm": mean(rows, "chamfer_mm"),
         "chamfer_sparse_mm": mean(sparse, "chamfer_mm"),
         "fscore": mean(rows, "fscore"),
+        "recall": mean(rows, "recall"),
         "time_s": float(np.median([r["time_s"] for r in rows])) if rows else float("nan"),
         "contact_mesh_mm": mean(rows, "contact_mesh_mm")
         if rows and "contact_mesh_mm" in rows[0]
@@ -100,19 +103,20 @@ def main() -> None:
         cats = sorted({c for r in res.values() for c in r["per_category"]})
         print(f"\n{data} ({args.split}, {next(iter(res.values()))['n']} samples)")
         print(
-            "| arm | Chamfer mm | x first | trunc >= 50 % | F@5mm | time s | contacts mm"
-            + " | piling | "
+            "| arm | Chamfer mm | x first | trunc >= 50 % | F@5mm | recall@5mm | time s"
+            + " | contacts mm | piling | "
             + " | ".join(cats)
             + " |"
         )
-        print("|---" * (8 + len(cats)) + "|")
+        print("|---" * (9 + len(cats)) + "|")
         for label, r in res.items():
             cells = [f"{r['per_category'].get(c, float('nan')):.2f}" for c in cats]
             to_mesh = "-" if r["contact_mesh_mm"] is None else f"{r['contact_mesh_mm']:.2f}"
             piled = "-" if r["piling"] is None else f"{r['piling']:.2f}"
             print(
                 f"| {label} | {r['chamfer_mm']:.2f} | {r['chamfer_mm'] / ref:.2f} |"
-                f" {r['chamfer_sparse_mm']:.2f} | {r['fscore']:.3f} | {r['time_s']:.2f} |"
+                f" {r['chamfer_sparse_mm']:.2f} | {r['fscore']:.3f} | {r['recall']:.3f} |"
+                f" {r['time_s']:.2f} |"
                 f" {to_mesh} | {piled} | " + " | ".join(cells) + " |"
             )
 
