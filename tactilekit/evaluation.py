@@ -53,12 +53,9 @@ def piling(points: np.ndarray, truth: np.ndarray, contacts: np.ndarray) -> float
         The fraction of ``points`` within :data:`PILING_RADIUS` of a contact over the
         same fraction of ``truth`` (nan when no true point is that near).
     """
-    from scipy.spatial import cKDTree
+    from .geometry.metrics import nearest_distances
 
-    tree = cKDTree(np.asarray(contacts, np.float64))
-    near = [
-        np.mean(tree.query(np.asarray(p, np.float64))[0] < PILING_RADIUS) for p in (points, truth)
-    ]
+    near = [np.mean(nearest_distances(p, contacts) < PILING_RADIUS) for p in (points, truth)]
     return float(near[0] / near[1]) if near[1] > 0 else float("nan")
 
 

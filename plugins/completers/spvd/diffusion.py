@@ -429,9 +429,13 @@ def surface_loss(
     loss : () float32
     """
     d = (torch.cdist(samples, targets) ** 2 + eps).sqrt()
-    per = 0.5 * (d.min(2).values.mean(1) + d.min(1).values.mean(1))
+    to_targets, to_samples = d.min(2), d.min(1)  # each sample point's, each true point's
+    per = 0.5 * (to_targets.values.mean(1) + to_samples.values.mean(1))
     if density_weight > 0:
-        dcd = 0.5 * (_shared_closeness(d, density_alpha) + _shared_closeness(d.mT, density_alpha))
+        dcd = 0.5 * (
+            _shared_closeness(to_targets, d.shape[2], density_alpha)
+            + _shared_closeness(to_samples, d.shape[1], density_alpha)
+        )
         per = per + density_weight * dcd
     if contact_weight > 0 and contacts is not None:
         to_contacts = []
@@ -448,12 +452,12 @@ def surface_loss(
     return (per * weights).mean()
 
 
-def _shared_closeness(d: Tensor, alpha: float) -> Tensor:
-    """One side of the density-aware Chamfer distance: ``d (B, N, M)`` from the N points
-    of one set to the M of the other; per batch element, the mean over the N points of
+def _shared_closeness(nn: torch.return_types.min, m: int, alpha: float) -> Tensor:
+    """One side of the density-aware Chamfer distance, from ``nn``, the nearest
+    neighbours (``min`` of a (B, N, M) distance matrix over the M points of the other
+    set: values and indices, (B, N)); per batch element, the mean over the N points of
     ``1 - exp(-alpha d_nn) / n``, n the number of the N points sharing that neighbour."""
-    nn = d.min(2)
-    counts = torch.zeros(d.shape[0], d.shape[2], dtype=d.dtype, device=d.device)
+    counts = torch.zeros(nn.values.shape[0], m, dtype=nn.values.dtype, device=nn.values.device)
     counts.scatter_add_(1, nn.indices, torch.ones_like(nn.values))
     shared = counts.gather(1, nn.indices)
     return (1.0 - torch.exp(-alpha * nn.values) / shared).mean(1)
