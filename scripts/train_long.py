@@ -72,6 +72,17 @@ def main() -> None:
         help="with --tune-sampler: weight of the density-aware Chamfer term",
     )
     ap.add_argument(
+        "--contact-relative",
+        action="store_true",
+        help="with --tune-sampler: a contact's distance counts only beyond the truth's own",
+    )
+    ap.add_argument(
+        "--transport-weight",
+        type=float,
+        default=0.0,
+        help="with --tune-sampler: weight of the optimal-transport term",
+    )
+    ap.add_argument(
         "--global-dim",
         type=int,
         default=128,
@@ -104,6 +115,8 @@ def main() -> None:
         tune_sampler=args.tune_sampler,
         contact_weight=args.contact_weight,
         density_weight=args.density_weight,
+        contact_relative=args.contact_relative,
+        transport_weight=args.transport_weight,
     )
 
     def progress(rec: dict) -> None:

@@ -6,7 +6,7 @@ import torch
 from _spvd_quick import QUICK_RECIPE, TINY, BallSource
 from tactilekit_plugins.completers.spvd import SPVDCompleter
 from tactilekit_plugins.completers.spvd.checkpoint import load_checkpoint, save_checkpoint
-from tactilekit_plugins.completers.spvd.diffusion import surface_loss
+from tactilekit_plugins.completers.spvd.diffusion import surface_loss, transport_cost
 from tactilekit_plugins.completers.spvd.model import SPVDUNet
 from tactilekit_plugins.completers.spvd.train import TrainOptions, train
 
@@ -104,3 +104,47 @@ def test_the_density_term_costs_points_piled_on_one_patch_that_the_plain_chamfer
 
     assert density(piled) > density(spread) + 0.03
     assert density(truth) == pytest.approx(0.0, abs=5e-3)  # each point its own neighbour
+
+
+def test_the_transport_term_matches_one_to_one_so_a_pile_cannot_pay():
+    torch.manual_seed(0)
+    truth = torch.nn.functional.normalize(torch.randn(1, 500, 3), dim=2)
+    spread = torch.nn.functional.normalize(torch.randn(1, 500, 3), dim=2)
+    piled = spread.clone()
+    piled[0, :250] = truth[0, :5].repeat(50, 1) + 0.001 * torch.randn(250, 3)
+    gen = torch.Generator().manual_seed(0)
+    # All points matched: a set costs nothing against itself, a small shift its length.
+    assert float(transport_cost(truth, truth, 500, generator=gen)) == pytest.approx(0, abs=0.01)
+    shift = torch.tensor([0.05, 0.0, 0.0])
+    assert float(transport_cost(truth + shift, truth, 500, generator=gen)) == pytest.approx(
+        0.05, abs=0.01
+    )
+
+    def transport(x):
+        return float(surface_loss(x, truth, transport_weight=1.0, generator=gen)) - float(
+            surface_loss(x, truth)
+        )
+
+    assert transport(piled) > transport(spread) + 0.2
+    # Its gradient moves the piled points, not only its value.
+    x = piled.clone().requires_grad_()
+    surface_loss(x, truth, transport_weight=1.0, generator=gen).backward()
+    assert float(x.grad[0, :250].norm(dim=1).mean()) > 0
+
+
+def test_a_relative_contact_term_asks_no_more_density_on_the_contacts_than_the_truths():
+    torch.manual_seed(0)
+    truth = torch.nn.functional.normalize(torch.randn(1, 500, 3), dim=2)
+    contacts = torch.nn.functional.normalize(torch.randn(40, 3), dim=1)  # between true points
+    batch = torch.zeros(40, dtype=torch.long)
+
+    def contact_term(x, relative):
+        both = surface_loss(x, truth, contacts, batch, 1.0, contact_relative=relative)
+        return float(both - surface_loss(x, truth))
+
+    # The true surface's own points are some way from each contact; the plain term asks
+    # a sample to beat that (by piling), the relative one does not.
+    assert contact_term(truth, relative=False) > 0.02
+    assert contact_term(truth, relative=True) == pytest.approx(0.0, abs=1e-6)
+    off = truth * 1.1  # a sample 10 % outside the surface still pays
+    assert contact_term(off, relative=True) > 0.05

@@ -77,6 +77,19 @@ def train(
         help="With --tune-sampler: weight of a density-aware Chamfer term, which keeps"
         " the sample from piling its points onto the measured patches.",
     ),
+    contact_relative: bool = typer.Option(
+        False,
+        "--contact-relative",
+        help="With --tune-sampler: count a contact's distance to the sample only beyond"
+        " the true surface's points' own distance to it.",
+    ),
+    transport_weight: float = typer.Option(
+        0.0,
+        "--transport-weight",
+        min=0.0,
+        help="With --tune-sampler: weight of a one-to-one matching (optimal transport)"
+        " to the true surface, which piled points cannot satisfy.",
+    ),
     seed: Seed = 0,
 ) -> None:
     """Train SPVD on a generated dataset, distill a checkpoint into fewer steps, or tune
@@ -137,6 +150,8 @@ def train(
         tune_sampler=tune_sampler,
         contact_weight=contact_weight,
         density_weight=density_weight,
+        contact_relative=contact_relative,
+        transport_weight=transport_weight,
     )
     with progress(ui, "loss {task.fields[loss]}") as bar:
         task = bar.add_task("steps", total=None, loss="-")

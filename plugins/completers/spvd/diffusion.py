@@ -393,6 +393,10 @@ def surface_loss(
     weights: Tensor | None = None,
     density_weight: float = 0.0,
     density_alpha: float = 20.0,
+    contact_relative: bool = False,
+    transport_weight: float = 0.0,
+    transport_points: int = 256,
+    generator: torch.Generator | None = None,
     eps: float = 1e-8,
 ) -> Tensor:
     """The sample's distance to the true surface: what a completion is judged by.
@@ -421,6 +425,18 @@ def surface_loss(
         more than one point there, and a true point whose nearest sampled point also
         serves many others counts as poorly covered. The plain Chamfer rewards that
         piling (the points near the contacts are the surest).
+    contact_relative : bool
+        Count only each contact's distance to the sample beyond its distance to the
+        nearest target point. A perfect sample of N points is no closer to a contact
+        than the true surface's N points are; asking for more asks for extra points on
+        every contact, the piling again.
+    transport_weight, transport_points : float, int
+        Weight of an optimal-transport term: the mean distance of a one-to-one matching
+        (entropic, Sinkhorn) between ``transport_points`` random points of the sample
+        and as many of the target. Every point must match a different true point, so a
+        pile on the contacts leaves true points unmatched and costs its full distance.
+    generator : torch.Generator, optional
+        Draws the transport's subsets.
     eps : float
         Keeps the square root's gradient finite at zero distance.
 
@@ -437,19 +453,87 @@ def surface_loss(
             + _shared_closeness(to_samples, d.shape[1], density_alpha)
         )
         per = per + density_weight * dcd
+    if transport_weight > 0:
+        per = per + transport_weight * transport_cost(
+            samples, targets, transport_points, generator=generator, eps=eps
+        )
     if contact_weight > 0 and contacts is not None:
         to_contacts = []
         for b in range(samples.shape[0]):
             c = contacts[contact_batch == b]
             if len(c):
                 dc = (torch.cdist(c[None], samples[b : b + 1])[0] ** 2 + eps).sqrt()
-                to_contacts.append(dc.min(1).values.mean())
+                near = dc.min(1).values
+                if contact_relative:
+                    floor = torch.cdist(c[None], targets[b : b + 1])[0].min(1).values
+                    near = torch.relu(near - floor.detach())
+                to_contacts.append(near.mean())
             else:  # a sample whose contacts were all dropped has nothing to pass through
                 to_contacts.append(per.new_zeros(()))
         per = per + contact_weight * torch.stack(to_contacts)
     if weights is None:
         return per.mean()
     return (per * weights).mean()
+
+
+def transport_cost(
+    x: Tensor,
+    y: Tensor,
+    n: int = 256,
+    blur: float = 0.01,
+    decay: float = 0.5,
+    iterations: int = 2,
+    generator: torch.Generator | None = None,
+    eps: float = 1e-8,
+) -> Tensor:
+    """Mean matched distance of an entropic optimal transport between equal subsets.
+
+    ``n`` random points of each set (all of a smaller set) are matched one to one by
+    Sinkhorn's iterations in the log domain with the temperature annealed from the
+    sets' diameter down to ``blur`` (eps-scaling), so the plan is close to the
+    earth mover's matching. The plan is solved without gradients and the cost is its
+    sum over the differentiable distances: at the optimum that is the transport
+    cost's gradient (the envelope theorem), without backpropagating the iterations.
+
+    Parameters
+    ----------
+    x, y : (B, N, 3), (B, M, 3) float32
+    n : int
+    blur : float
+        The last temperature, in the sets' units.
+    decay, iterations : float, int
+        The temperature's factor from one level to the next and the iterations at each
+        (five times as many at the last).
+
+    Returns
+    -------
+    cost : (B,) float32
+        Per batch element, the mean distance of a point to its match.
+    """
+    k = min(n, x.shape[1], y.shape[1])
+    pick = (
+        lambda m: torch.stack(  # noqa: E731
+            [torch.randperm(m, generator=generator)[:k] for _ in range(x.shape[0])]
+        ).to(x.device)
+    )
+    xs = x.gather(1, pick(x.shape[1])[..., None].expand(-1, -1, 3))
+    ys = y.gather(1, pick(y.shape[1])[..., None].expand(-1, -1, 3))
+    c = (torch.cdist(xs, ys) ** 2 + eps).sqrt()
+    with torch.no_grad():
+        cd = c.detach()
+        log_w = -math.log(k)
+        f = torch.zeros_like(cd[:, :, 0])
+        g = torch.zeros_like(cd[:, 0, :])
+        temp = float(cd.max())
+        while True:
+            temp = max(temp * decay, blur)
+            for _ in range(iterations if temp > blur else 5 * iterations):
+                f = -temp * torch.logsumexp((g[:, None, :] - cd) / temp + log_w, dim=2)
+                g = -temp * torch.logsumexp((f[:, :, None] - cd) / temp + log_w, dim=1)
+            if temp <= blur:
+                break
+        plan = torch.exp((f[:, :, None] + g[:, None, :] - cd) / temp + 2 * log_w)
+    return (plan * c).sum((1, 2))
 
 
 def _shared_closeness(nn: torch.return_types.min, m: int, alpha: float) -> Tensor:

@@ -135,6 +135,14 @@ class TrainOptions:
         Weight of the density-aware Chamfer term under ``tune_sampler``
         (:func:`~.diffusion.surface_loss`): the plain Chamfer alone teaches the sampler to
         pile its points onto the measured patches.
+    contact_relative : bool
+        Under ``tune_sampler``, count only each contact's distance to the sample beyond
+        the true surface's own points' distance to it, so a sample need not be denser
+        on the contacts than the truth is.
+    transport_weight : float
+        Weight of the optimal-transport term under ``tune_sampler``
+        (:func:`~.diffusion.transport_cost`): a one-to-one matching to the true
+        surface, which a pile cannot satisfy.
     """
 
     n_points: int = 2048
@@ -171,6 +179,8 @@ class TrainOptions:
     tune_sampler: bool = False
     contact_weight: float = 1.0
     density_weight: float = 0.0
+    contact_relative: bool = False
+    transport_weight: float = 0.0
 
 
 @dataclass
@@ -508,7 +518,7 @@ def train(
 
     if opts.tune_sampler and opts.distill is not None:
         raise InputError("tune_sampler and distill are two objectives: choose one")
-    for name in ("contact_weight", "density_weight"):
+    for name in ("contact_weight", "density_weight", "transport_weight"):
         if getattr(opts, name) < 0:
             raise InputError(f"{name} must be >= 0, got {getattr(opts, name)}")
     teacher = None
@@ -803,6 +813,9 @@ def train(
                 opts.contact_weight,
                 size / size.mean(),
                 density_weight=opts.density_weight,
+                contact_relative=opts.contact_relative,
+                transport_weight=opts.transport_weight,
+                generator=gen,
             )
         else:
             loss = training_loss(
