@@ -511,11 +511,12 @@ def transport_cost(
         Per batch element, the mean distance of a point to its match.
     """
     k = min(n, x.shape[1], y.shape[1])
-    pick = (
-        lambda m: torch.stack(  # noqa: E731
+
+    def pick(m: int) -> Tensor:
+        return torch.stack(
             [torch.randperm(m, generator=generator)[:k] for _ in range(x.shape[0])]
         ).to(x.device)
-    )
+
     xs = x.gather(1, pick(x.shape[1])[..., None].expand(-1, -1, 3))
     ys = y.gather(1, pick(y.shape[1])[..., None].expand(-1, -1, 3))
     c = (torch.cdist(xs, ys) ** 2 + eps).sqrt()
