@@ -148,3 +148,19 @@ def test_a_relative_contact_term_asks_no_more_density_on_the_contacts_than_the_t
     assert contact_term(truth, relative=True) == pytest.approx(0.0, abs=1e-6)
     off = truth * 1.1  # a sample 10 % outside the surface still pays
     assert contact_term(off, relative=True) > 0.05
+
+
+def test_a_tune_with_the_transport_term_runs_and_records_its_loss(tmp_path):
+    import json
+
+    path = start_file(tmp_path)
+    opts = TrainOptions(
+        **QUICK, tune_sampler=True, transport_weight=1.0, contact_relative=True, ema_decay=0.0
+    )
+    result = train(BallSource(4), tmp_path / "t", steps=4, batch_size=2, options=opts, init=path)
+    assert result.finished
+    extra = json.loads(load_checkpoint(result.model_path).metadata["extra"])
+    assert extra["options"]["transport_weight"] == 1.0 and extra["options"]["contact_relative"]
+    with pytest.raises(InputError, match="transport_weight"):
+        bad = TrainOptions(**QUICK, tune_sampler=True, transport_weight=-1.0)
+        train(BallSource(), tmp_path / "u", steps=1, options=bad, init=path)
