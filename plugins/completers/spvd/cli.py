@@ -123,6 +123,16 @@ def train(
         from .train import load_teacher
 
         load_teacher(str(distill), distill_steps, "cpu")
+    tune_only = {
+        "--contact-weight": contact_weight != 1.0,
+        "--density-weight": density_weight > 0,
+        "--contact-relative": contact_relative,
+        "--transport-weight": transport_weight > 0,
+    }
+    given = [option for option, set_ in tune_only.items() if set_]
+    if given and not tune_sampler:  # else the loss a user asked for is silently not trained
+        verb = "applies" if len(given) == 1 else "apply"
+        raise InputError(f"{', '.join(given)} {verb} only to --tune-sampler's loss: add it")
     if tune_sampler:
         from .train import LAST
 
