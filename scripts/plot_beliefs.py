@@ -52,16 +52,17 @@ def main() -> None:
     names = args.names.split(",") if args.names else args.arms
     if len(names) != len(args.arms):
         ap.error(f"--names gives {len(names)} titles for {len(args.arms)} arms")
-    completers = [
-        (a, create("completer", n, **o)) for a, (n, o) in ((a, parse_arm(a)) for a in args.arms)
-    ]
+    completers = []
+    for arm in args.arms:
+        name, options = parse_arm(arm)
+        completers.append(create("completer", name, **options))
     cols = 1 + len(completers)
     fig = plt.figure(figsize=(2.6 * cols, 2.6 * len(order)))
     for row, i in enumerate(order):
         cloud, rec, level = ds.sample(int(i))
         gt = np.asarray(rec.gt_points, np.float64)
         panels = [("truth", gt, f"{rec.category}, {level:.0%} cut")]
-        for label, (_, comp) in zip(names, completers, strict=True):
+        for label, comp in zip(names, completers, strict=True):
             pts = comp.complete(cloud, n_points=2048, rng=np.random.default_rng(args.seed)).points
             cd = 1000.0 * chamfer_distance(pts, gt)
             panels.append((label, pts, f"{cd:.1f} mm, piling {piling(pts, gt, cloud.points):.1f}"))
