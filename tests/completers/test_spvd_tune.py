@@ -1,5 +1,7 @@
 """Tuning a few-step sampler on the true surfaces (``TrainOptions.tune_sampler``)."""
 
+import warnings
+
 import numpy as np
 import pytest
 import torch
@@ -164,3 +166,15 @@ def test_a_tune_with_the_transport_term_runs_and_records_its_loss(tmp_path):
     with pytest.raises(InputError, match="transport_weight"):
         bad = TrainOptions(**QUICK, tune_sampler=True, transport_weight=-1.0)
         train(BallSource(), tmp_path / "u", steps=1, options=bad, init=path)
+
+
+def test_the_library_warns_that_a_tune_only_loss_option_is_ignored_without_the_tune(tmp_path):
+    # The CLI refuses these; train() keeps running (its callers were promised that) but
+    # says the option is not trained and that it will become an error.
+    opts = TrainOptions(**QUICK, transport_weight=1.0, contact_relative=True)
+    with pytest.warns(FutureWarning, match="contact_relative, transport_weight .*ignored"):
+        result = train(BallSource(2), tmp_path / "w", steps=1, batch_size=2, options=opts)
+    assert result.finished
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FutureWarning)  # the defaults say nothing
+        train(BallSource(2), tmp_path / "q", steps=1, batch_size=2, options=TrainOptions(**QUICK))

@@ -123,13 +123,15 @@ def train(
         from .train import load_teacher
 
         load_teacher(str(distill), distill_steps, "cpu")
-    tune_only = {
-        "--contact-weight": contact_weight != 1.0,
-        "--density-weight": density_weight > 0,
-        "--contact-relative": contact_relative,
-        "--transport-weight": transport_weight > 0,
-    }
-    given = [option for option, set_ in tune_only.items() if set_]
+    from .train import TrainOptions, tune_only_options
+
+    loss = TrainOptions(
+        contact_weight=contact_weight,
+        density_weight=density_weight,
+        contact_relative=contact_relative,
+        transport_weight=transport_weight,
+    )
+    given = ["--" + name.replace("_", "-") for name in tune_only_options(loss)]
     if given and not tune_sampler:  # else the loss a user asked for is silently not trained
         verb = "applies" if len(given) == 1 else "apply"
         raise InputError(f"{', '.join(given)} {verb} only to --tune-sampler's loss: add it")
@@ -146,7 +148,6 @@ def train(
             noise_sampler(str(init), "--init checkpoint", "tune", "cpu")
     output_folder(out, "--out folder")
 
-    from .train import TrainOptions
     from .train import train as run
 
     if steps is None and epochs is None:

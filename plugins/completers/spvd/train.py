@@ -27,6 +27,7 @@ import math
 import os
 import shutil
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -413,6 +414,13 @@ def _grow(ck: Any, config: Any, init: str | Path, device: Any, seed: int) -> Any
     return model
 
 
+def tune_only_options(opts: TrainOptions) -> list[str]:
+    """The fields of ``opts`` that only ``tune_sampler``'s loss reads, set off their defaults."""
+    base = TrainOptions()
+    names = ("contact_weight", "density_weight", "contact_relative", "transport_weight")
+    return [n for n in names if getattr(opts, n) != getattr(base, n)]
+
+
 def train(
     dataset_root: str | Path | SampleSource,
     out_dir: str | Path,
@@ -521,6 +529,15 @@ def train(
     for name in ("contact_weight", "density_weight", "transport_weight"):
         if getattr(opts, name) < 0:
             raise InputError(f"{name} must be >= 0, got {getattr(opts, name)}")
+    ignored = tune_only_options(opts)
+    if ignored and not opts.tune_sampler:
+        # The CLI refuses these; the library warns first, as its users were promised.
+        warnings.warn(
+            f"TrainOptions {', '.join(ignored)} apply only to tune_sampler's loss and are"
+            " ignored without it; from tactilekit 0.2 this is an InputError",
+            FutureWarning,
+            stacklevel=2,
+        )
     teacher = None
     if opts.distill is not None:
         teacher = load_teacher(opts.distill, opts.distill_steps, device)
