@@ -25,6 +25,14 @@ from ..errors import InputError
 from ..transforms import facing_frame
 from ..types import Belief
 
+#: A measured cloud whose contact normals' mean has at least this length was touched from
+#: one side only (one face: 1; a closed object touched all round: near 0).
+ONE_SIDED = 0.5
+#: Least radius of the stand-in ball under a one-sided cloud, m: the hand holds objects
+#: of 4-15 cm, larger than most single touches' patches.
+SHELL_RADIUS = 0.02
+
+
 #: Candidates keep this far above the support the object stands on, m (the support's
 #: contact patch and the belief's overshoot onto the post are not explorable surface).
 FLOOR_MARGIN = 0.005
@@ -146,3 +154,54 @@ def sample_candidates(
     yaw = rng.uniform(-np.pi, np.pi, size=len(pick)) - np.pi / 2
     poses = facing_frame(pred[pick], normals[pick], yaw, cfg.standoff)
     return Candidates(poses, pred[pick], ig_point[pick], d_min[pick])
+
+
+def one_sided(normals: np.ndarray) -> bool:
+    """Whether contacts with these unit ``normals`` (m, 3) lie on one side of the object.
+
+    Their mean's length is at least :data:`ONE_SIDED`: a patch or a face, not a shape
+    that a belief lying within the coverage threshold of them could have closed.
+    """
+    nrm = np.asarray(normals, np.float64)
+    return bool(len(nrm)) and float(np.linalg.norm(nrm.mean(axis=0))) >= ONE_SIDED
+
+
+def shell_candidates(
+    measured: np.ndarray,
+    normals: np.ndarray,
+    rng: np.random.Generator,
+    config: CandidateConfig | None = None,
+    floor: float | None = None,
+    n: int = 512,
+) -> Candidates:
+    """Candidates on a ball standing in for the object behind a one-sided cloud.
+
+    When the belief lies within the coverage threshold of what was measured (a completer
+    that returned little more than the measured patch) but the contacts were all touched
+    from one side (:func:`one_sided`), "nothing left to explore" is wrong. The object
+    lies behind the patch, so the stand-in is a ball tangent to the contacts' mean plane
+    at their centroid, on the side opposite their mean normal, of radius the patch's
+    half extent (at least :data:`SHELL_RADIUS`). Its surface is explored as a belief
+    would be (:func:`sample_candidates`): the points farthest from the patch gain most.
+
+    Parameters
+    ----------
+    measured : (m, 3) float64
+        Every contact measured so far.
+    normals : (m, 3) float64
+        Their unit outward normals.
+    n : int
+        Points on the ball (a Fibonacci lattice).
+    """
+    pts = np.asarray(measured, np.float64)
+    mean_normal = np.asarray(normals, np.float64).mean(axis=0)
+    mean_normal /= max(float(np.linalg.norm(mean_normal)), 1e-12)
+    centroid = pts.mean(axis=0)
+    radius = max(0.5 * float(np.ptp(pts, axis=0).max()), SHELL_RADIUS)
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    phi = np.pi * (1.0 + 5.0**0.5) * i
+    r = np.sqrt(1.0 - z**2)
+    dirs = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    ball = Belief(points=centroid - radius * mean_normal + radius * dirs, normals=dirs)
+    return sample_candidates(ball, pts, rng, config, floor)

@@ -38,7 +38,14 @@ from ..errors import ExecutionError, InputError
 from ..interfaces import Completer, ContactMode, Planner, PlanningProblem, Robot
 from ..kinematics import pose_error
 from ..types import Belief, TactileCloud, Trajectory
-from .candidates import CandidateConfig, Candidates, information_gain, sample_candidates
+from .candidates import (
+    CandidateConfig,
+    Candidates,
+    information_gain,
+    one_sided,
+    sample_candidates,
+    shell_candidates,
+)
 from .convergence import MIN_NEW_CONTACTS, Convergence
 from .statuses import touch_fields
 
@@ -305,7 +312,12 @@ class Explorer:
         times: dict[str, float] = {}
         t = time.perf_counter()
         cand = sample_candidates(belief, cloud.points, self.rng, cfg.candidates, self._floor)
-        if cfg.policy == "spread" and belief.samples is not None and len(cand):
+        stand_in = not len(cand) and one_sided(cloud.normals)
+        if stand_in:  # the belief adds nothing to a patch seen from one side
+            cand = shell_candidates(
+                cloud.points, cloud.normals, self.rng, cfg.candidates, self._floor
+            )
+        if cfg.policy == "spread" and belief.samples is not None and len(cand) and not stand_in:
             cand.ig = _spread_gain(belief, cand, cfg.candidates.sigma)
         if self.missed and len(cand):
             d = segment_distances(cand.targets, np.asarray(self.missed))

@@ -194,6 +194,31 @@ def test_an_approach_that_touched_nothing_rules_out_the_line_it_swept():
     assert (cand.ig[~line] > 0).any()
 
 
+def test_a_belief_that_is_only_the_touched_patch_is_not_taken_for_a_covered_shape():
+    # box-big palm-rolling trial 4 (docs/results.md): one touch of a face, and a belief
+    # within 5 mm of its contacts everywhere; the loop stopped as "covered" at 45 mm.
+    from types import SimpleNamespace
+
+    from tactilekit.explore.episode import Explorer
+
+    g = np.linspace(-0.015, 0.015, 7)
+    patch = np.c_[np.array(np.meshgrid(g, g)).reshape(2, -1).T, np.full(49, 0.2)]
+    up = np.tile([0.0, 0.0, 1.0], (49, 1))
+    cfg = ExploreConfig()
+    ex = Explorer(
+        SimpleNamespace(arm=None), None, None, {}, "palm-rolling", cfg, np.random.default_rng(1)
+    )
+    decision, cand = ex.decide(Belief(patch, up), _cloud(patch, up))
+    assert decision.pose is not None and decision.reason != "covered"
+    # the candidates are behind the face, where the object must be, away from the patch
+    assert len(cand) and (cand.targets[:, 2] < 0.2).all()
+    assert (cand.d_min > cfg.candidates.threshold).all()
+    # a shape touched all round, which the belief does not exceed, is covered
+    belief, cloud, _, ex = _sphere_explorer(400, 0.03, 0, -2.0)
+    decision, cand = ex.decide(belief, cloud)
+    assert decision.reason == "covered" and not len(cand)
+
+
 def test_segment_distances_match_a_dense_sampling_of_each_segment():
     from tactilekit.explore.episode import segment_distances
 
