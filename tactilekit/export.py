@@ -120,11 +120,14 @@ def belief_mesh(
     tree = cKDTree(pts)
     dist, idx = tree.query(grid, k=min(_MESH_K, len(pts)), workers=-1)
     plane = np.einsum("gki,gki->gk", grid[:, None, :] - pts[idx], nrm[idx])
-    # Weights fall off past the spacing of the points, so near the surface the nearest
+    # Weights fall off at the spacing of the points, so near the surface the nearest
     # planes decide; far from it they even out, and the sign is a vote of all k, so one
-    # misoriented normal cannot flip a cone of space.
+    # misoriented normal cannot flip a cone of space. Twice the spacing blurred a
+    # generated belief's noisy layer of points into a rounder, shrunken surface: 14 % more
+    # Chamfer to the true surface on the random_urdfs, 0.1 mm farther from the contacts
+    # (docs/completion.md, session 13).
     spacing = float(np.median(tree.query(pts, k=2)[0][:, 1]))
-    w = np.exp(-((dist / max(spacing * 2.0, step)) ** 2))
+    w = np.exp(-((dist / max(spacing, step)) ** 2))
     w = np.where(w.sum(1, keepdims=True) > 1e-9, w, 1.0)
     sdf = (w * plane).sum(1) / w.sum(1)
     vol = sdf.reshape([len(a) for a in axes])
