@@ -51,6 +51,19 @@ def test_flat_faces_on_grid_planes_still_close():
     assert mesh.volume == pytest.approx(0.06**3, rel=0.05)
 
 
+def test_a_box_mesh_keeps_its_edges():
+    # The tangent planes are weighted over the points' spacing: twice that rounded the
+    # edges (0.19 mm mean from the true surface here, against 0.13) and, on generated
+    # beliefs, pulled the mesh 12-14 % farther from the true surface (docs/outputs.md).
+    box = trimesh.creation.box((0.08, 0.06, 0.04))
+    pts, _ = trimesh.sample.sample_surface(box, 2048, seed=1)
+    mesh = belief_mesh(pts)
+    truth, _ = trimesh.sample.sample_surface(box, 2000, seed=2)
+    _, dist, _ = trimesh.proximity.closest_point(mesh, truth)
+    assert dist.mean() < 0.16e-3
+    assert mesh.volume == pytest.approx(box.volume, rel=0.015)
+
+
 def test_mesh_refuses_too_few_points():
     with pytest.raises(InputError, match="at least 4"):
         belief_mesh(np.zeros((2, 3)))
