@@ -50,6 +50,7 @@ def main() -> None:
     ap.add_argument("--val-steps", type=int, default=10)
     ap.add_argument("--save-every", type=int, default=50)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--device", default="cpu", help="torch device: cpu, or cuda on a GPU machine")
     ap.add_argument("--max-time-h", type=float, help="stop (saving) after this many hours")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
@@ -109,7 +110,7 @@ def main() -> None:
         save_every=args.save_every,
         threads=args.threads,
         max_time=None if args.max_time_h is None else 3600.0 * args.max_time_h,
-        device="cpu",
+        device=args.device,
         distill=args.distill,
         distill_steps=args.distill_steps,
         tune_sampler=args.tune_sampler,
