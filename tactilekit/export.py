@@ -24,6 +24,9 @@ MESH_RESOLUTION = 48
 #: Nearest oriented points averaged into each grid value: enough to smooth one noisy
 #: normal away, few enough to keep thin parts.
 _MESH_K = 8
+#: A point farther off the plane of its ``_MESH_K`` nearest than the median point by this
+#: many robust deviations (and by a whole spacing) is a stray, left out of the mesh.
+STRAY_DEVIATIONS = 3.0
 MESH_SUFFIXES = (".ply", ".obj")
 
 
@@ -64,6 +67,42 @@ def write_beliefs(path: str | Path, beliefs: Sequence[tuple[int, Belief]]) -> No
     nrm = np.concatenate([belief_normals(b) for _, b in beliefs])
     index = np.concatenate([np.full(len(b.points), i, np.int32) for i, b in beliefs])
     write_cloud(path, pts, nrm, {"interaction": index})
+
+
+def not_stray(points: np.ndarray, k: int = _MESH_K) -> np.ndarray:
+    """Which ``points`` lie in the belief's surface layer rather than scattered off it.
+
+    A one-step diffusion sample scatters a few per cent of its points off its surface
+    layer; meshed, each raises a spike or a tube. A point's height is its distance to the
+    plane of its ``k`` nearest (a least-squares fit), in units of the points' median
+    spacing. It is a stray when that height is above the median's by
+    :data:`STRAY_DEVIATIONS` median absolute deviations (scaled to a normal's sigma) and
+    by a whole spacing. A sparse but smooth region is not off its plane, so it is kept.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+
+    Returns
+    -------
+    keep : (n,) bool
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, np.float64)
+    k = min(k, len(pts) - 1)
+    if k < 3:
+        return np.ones(len(pts), bool)
+    dist, idx = cKDTree(pts).query(pts, k=k + 1)
+    nb = pts[idx[:, 1:]]
+    centroid = nb.mean(axis=1)
+    d = nb - centroid[:, None]
+    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))[1][:, :, 0]
+    spacing = max(float(np.median(dist[:, 1])), 1e-12)
+    height = np.abs(np.einsum("ni,ni->n", pts - centroid, normal)) / spacing
+    med = float(np.median(height))
+    mad = 1.4826 * float(np.median(np.abs(height - med)))
+    return height <= med + max(STRAY_DEVIATIONS * mad, 1.0)
 
 
 def belief_mesh(
@@ -110,6 +149,8 @@ def belief_mesh(
         raise InputError(f"a mesh needs at least 4 finite (n, 3) points, got {pts.shape}")
     nrm = estimate_normals(pts) if normals is None else np.asarray(normals, np.float64)
     nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    keep = not_stray(pts)
+    pts, nrm = pts[keep], nrm[keep]
     lo, hi = pts.min(0), pts.max(0)
     step = float((hi - lo).max()) / max(int(resolution), 8)
     if step <= 0:

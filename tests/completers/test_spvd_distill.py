@@ -57,7 +57,7 @@ def test_the_loss_is_the_gap_between_the_two_trajectories_and_trains_only_the_st
     # The same network with the teacher's own steps lands on the teacher's sample.
     assert float(loss_of(student, teacher, 6).detach()) == pytest.approx(0.0, abs=1e-10)
     loss = loss_of(student, teacher, 2)
-    assert float(loss) > 1e-4
+    assert float(loss.detach()) > 1e-4
     loss.backward()
     grads = [p.grad for p in student.parameters() if p.grad is not None]
     assert grads and any(float(g.abs().max()) > 0 for g in grads)

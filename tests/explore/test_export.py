@@ -11,7 +11,7 @@ from tactilekit.cloud_io import read_cloud
 from tactilekit.errors import InputError
 from tactilekit.explore.episode import ExploreConfig
 from tactilekit.explore.run import EpisodeSpec, run_episode
-from tactilekit.export import belief_mesh, write_contacts, write_mesh
+from tactilekit.export import belief_mesh, not_stray, write_contacts, write_mesh
 from tactilekit.types import TactileCloud
 
 
@@ -62,6 +62,22 @@ def test_a_box_mesh_keeps_its_edges():
     _, dist, _ = trimesh.proximity.closest_point(mesh, truth)
     assert dist.mean() < 0.16e-3
     assert mesh.volume == pytest.approx(box.volume, rel=0.015)
+
+
+def test_points_scattered_off_the_surface_raise_no_spikes():
+    # A one-step diffusion sample scatters a few per cent of its points off its surface
+    # layer; meshed, each stray drew a spike or a tube (docs/completion.md, session 13).
+    r = 0.03
+    u = _sphere(2000)
+    rng = np.random.default_rng(3)
+    strays = _sphere(48, seed=1) * rng.uniform(1.1, 1.3, (48, 1)) * r
+    pts = np.vstack([r * u, strays])
+    keep = not_stray(pts)
+    assert keep[:2000].mean() > 0.99  # the surface's own points are kept
+    assert (~keep[2000:]).mean() > 0.9
+    mesh = belief_mesh(pts)
+    radius = np.linalg.norm(mesh.vertices, axis=1)
+    assert mesh.is_watertight and radius.max() < 1.1 * r  # 1.46 r with the strays kept
 
 
 def test_mesh_refuses_too_few_points():
