@@ -26,6 +26,29 @@ DEFAULT_SEED = 0
 MIN_EXTENT, MAX_EXTENT = 1e-3, 5.0
 
 
+def neighbour_planes(points: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares plane through each row of neighbours ``points[idx]``.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    idx : (m, k) int
+        Each plane's neighbours, as indices into ``points``.
+
+    Returns
+    -------
+    centroid : (m, 3) float64
+        Mean of each row's neighbours.
+    normal : (m, 3) float64
+        Unit normal of each plane (the smallest principal axis), unoriented.
+    """
+    nb = points[idx]  # (m, k, 3)
+    centroid = nb.mean(axis=1)
+    d = nb - centroid[:, None]
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))  # ascending eigenvalues
+    return centroid, vecs[:, :, 0]
+
+
 def estimate_normals(points: np.ndarray, k: int = 12) -> np.ndarray:
     """Unit normals by PCA of each point's ``k`` nearest neighbours, oriented outward.
 
@@ -50,11 +73,7 @@ def estimate_normals(points: np.ndarray, k: int = 12) -> np.ndarray:
         return np.zeros((0, 3))
     k = int(min(max(k, 3), n))
     _, idx = cKDTree(pts).query(pts, k=k)
-    idx = np.asarray(idx).reshape(n, k)
-    nb = pts[idx] - pts[idx].mean(axis=1, keepdims=True)  # (n, k, 3)
-    cov = np.einsum("nki,nkj->nij", nb, nb)
-    _, vecs = np.linalg.eigh(cov)  # ascending eigenvalues
-    normals = vecs[:, :, 0]
+    _, normals = neighbour_planes(pts, np.asarray(idx).reshape(n, k))
     sign = np.sign(np.einsum("ni,ni->n", normals, pts - pts.mean(axis=0)))
     sign[sign == 0] = 1.0
     return normals * sign[:, None]

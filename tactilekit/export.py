@@ -89,15 +89,14 @@ def not_stray(points: np.ndarray, k: int = _MESH_K) -> np.ndarray:
     """
     from scipy.spatial import cKDTree
 
+    from .completion import neighbour_planes
+
     pts = np.asarray(points, np.float64)
     k = min(k, len(pts) - 1)
     if k < 3:
         return np.ones(len(pts), bool)
     dist, idx = cKDTree(pts).query(pts, k=k + 1)
-    nb = pts[idx[:, 1:]]
-    centroid = nb.mean(axis=1)
-    d = nb - centroid[:, None]
-    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))[1][:, :, 0]
+    centroid, normal = neighbour_planes(pts, idx[:, 1:])  # without the point itself
     spacing = max(float(np.median(dist[:, 1])), 1e-12)
     height = np.abs(np.einsum("ni,ni->n", pts - centroid, normal)) / spacing
     med = float(np.median(height))
